@@ -1,0 +1,23 @@
+"""pin_nh: wheels and wheeled robots on Pinocchio with exact nonholonomic constraints.
+
+Constraints B(q) v + c(q, t) = 0 (rolling wheels, skates, or written down literally) are
+enforced by Baumgarte stabilization (Eq. 3) or by the velocity correction (Eq. 14/16) after
+every step of any integrator, optionally with energy rescaling to H0 + W (Eq. 17b).
+"""
+from .constraints import RollingContact, SkateContact, VelocityConstraint
+from .dynamics import ConstrainedSystem
+from .errors import ConstraintError, InputError, ModelError, PinNhError, SceneError
+from .integrators import State, make_integrator
+from .model import Robot
+from .scene import Scene, builtin_scenes, get_scene, load_scene
+from .simulate import simulate
+from .stabilizers import make_stabilizer
+from .trajectory import Trajectory
+
+__version__ = "0.1.0"
+__all__ = [
+    "ConstrainedSystem", "ConstraintError", "InputError", "ModelError", "PinNhError", "Robot",
+    "RollingContact", "Scene", "SceneError", "SkateContact", "State", "Trajectory",
+    "VelocityConstraint", "builtin_scenes", "get_scene", "load_scene", "make_integrator",
+    "make_stabilizer", "simulate",
+]

@@ -1,0 +1,274 @@
+"""Velocity constraints B(q) v + c(q, t) = 0 (Eq. 2 and 15) on a Pinocchio model.
+
+Every constraint fills, for the current state, its rows of
+
+* ``B``     the constraint Jacobian (rows x nv), acting on Pinocchio's velocity ``v``;
+* ``c``     the rheonomic term c(q, t) (zero for a wheel on fixed ground);
+* ``drift`` Ḃ v + ċ, the part of d/dt (B v + c) that does not involve v̇, so that the
+  acceleration-level constraint reads  B v̇ + drift = 0.
+
+Before :meth:`Constraint.fill` is called, ``data`` holds the forward kinematics of (q, v) with
+zero joint acceleration and the joint Jacobians (``pin.computeAllTerms`` or
+``pin.forwardKinematics(q, v, 0)`` + ``pin.computeJointJacobians``); the drift is only
+requested in the first case.
+
+Velocities of points come from ``LOCAL_WORLD_ALIGNED`` Jacobians (linear velocity of the point
+in world axes). The ground is the plane z = 0 of the world frame.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import ConstraintError, ModelError
+
+LWA = pin.LOCAL_WORLD_ALIGNED
+
+_AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
+
+
+def joint_axis(joint_model) -> np.ndarray:
+    """Rotation axis (in the joint frame) of a revolute joint, bounded or continuous."""
+    short = joint_model.shortname()
+    for prefix in ("JointModelRUB", "JointModelR"):
+        tail = short[len(prefix):]
+        if short.startswith(prefix) and tail in _AXES:
+            return np.array(_AXES[tail])
+    if short in ("JointModelRevoluteUnaligned", "JointModelRevoluteUnboundedUnaligned"):
+        return np.array(joint_model.axis, dtype=float)
+    raise ModelError(f"a rolling wheel needs a revolute joint, got {short}")
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+class Constraint:
+    """Base class: ``rows`` rows of B v + c = 0 (Eq. 15)."""
+
+    rows = 0
+    name = "constraint"
+    rheonomic = False  # True when c(q, t) is not identically zero
+
+    def fill(self, model, data, q, v, t, B, c, drift=None):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def describe(self) -> str:
+        return self.name
+
+
+class RollingContact(Constraint):
+    """A wheel rolling without slipping on the ground plane z = 0.
+
+    The wheel is the body of a revolute joint; its axle is the joint axis and its centre the
+    joint frame's origin. The geometric contact point is p = C + r d, with d the unit vector
+    in the wheel plane pointing most steeply down,
+    d = -(e_z - (e_z·a) a) / |e_z - (e_z·a) a|,  a the axle in world axes.
+    The material point of the wheel at p has zero velocity along the world x and y axes
+    (rolling and no side-slip), two rows:  [e_x e_y]ᵀ (v_C + ω × r d) = 0.
+
+    The contact point moves over the wheel as it turns and steers, so the drift is not the
+    acceleration of a material point: d/dt (v_C + ω × s) = a_C + α × s + ω × ṡ with
+    s = r d and ṡ = r ḋ, ḋ from ȧ = ω × a. (A material point would give ω × (ω × s) instead
+    of ω × ṡ; for an upright wheel ḋ = 0.)
+    """
+
+    rows = 2
+
+    def __init__(self, robot, joint: str, radius: float):
+        if not (isinstance(radius, (int, float)) and math.isfinite(radius) and radius > 0):
+            raise ModelError(f"rolling contact on {joint!r}: radius must be a positive number, got {radius!r}")
+        self.joint = joint
+        self.radius = float(radius)
+        self.jid = robot.joint_id(joint)
+        self.axis = joint_axis(robot.model.joints[self.jid])
+        self.name = f"rolling({joint})"
+        self._s = np.zeros(3)
+        self._S2 = np.zeros((2, 3))
+
+    def contact_point(self, data):
+        """World position of the contact point and the unit vector d (centre → contact)."""
+        oMi = data.oMi[self.jid]
+        a = oMi.rotation @ self.axis
+        d = self._down(a)
+        return oMi.translation + self.radius * np.asarray(d), np.asarray(d)
+
+    def _down(self, a):
+        az = a[2]
+        nw2 = 1.0 - az * az
+        if nw2 < 1e-12:
+            raise ConstraintError(f"{self.name}: the wheel lies flat (axle vertical), no contact point")
+        inv = 1.0 / math.sqrt(nw2)
+        return (az * a[0] * inv, az * a[1] * inv, -(1.0 - az * az) * inv)
+
+    def fill(self, model, data, q, v, t, B, c, drift=None):
+        jid, r = self.jid, self.radius
+        R = data.oMi[jid].rotation
+        a = R @ self.axis
+        d = self._down(a)
+        sx, sy, sz = r * d[0], r * d[1], r * d[2]
+        J = pin.getJointJacobian(model, data, jid, LWA)
+        S2 = self._S2
+        S2[0, 1] = -sz; S2[0, 2] = sy; S2[1, 0] = sz; S2[1, 2] = -sx
+        # rows x, y of  J_lin - skew(s) J_ang   (velocity of the material point at p)
+        np.subtract(J[:2], S2 @ J[3:], out=B)
+        c[:] = 0.0
+        if drift is None:
+            return
+        acc = pin.getClassicalAcceleration(model, data, jid, LWA)
+        vel = pin.getVelocity(model, data, jid, LWA)
+        aC, alpha, w = acc.linear, acc.angular, vel.angular
+        # ṡ = r ḋ,  ḋ from ȧ = ω × a
+        adot = _cross(w, a)
+        az = a[2]
+        nw = math.sqrt(1.0 - az * az)
+        wv = (-az * a[0], -az * a[1], 1.0 - az * az)            # e_z - (e_z·a) a
+        wdot = (-adot[2] * a[0] - az * adot[0], -adot[2] * a[1] - az * adot[1], -adot[2] * a[2] - az * adot[2])
+        proj = (wv[0] * wdot[0] + wv[1] * wdot[1] + wv[2] * wdot[2]) / (nw * nw)
+        sdot = tuple(-r * (wdot[k] - proj * wv[k]) / nw for k in range(3))
+        s = (sx, sy, sz)
+        al_s = _cross(alpha, s)
+        w_sd = _cross(w, sdot)
+        drift[0] = aC[0] + al_s[0] + w_sd[0]
+        drift[1] = aC[1] + al_s[1] + w_sd[1]
+
+
+class SkateContact(Constraint):
+    """A knife edge (skate, sleigh blade): a frame's origin has no velocity across the blade.
+
+    With b = R e_blade the blade direction in the world and n the unit ground-plane normal to
+    its horizontal projection, one row:  nᵀ (v_p - v_ground(t)) = 0, so
+    B = nᵀ J_lin and c = -nᵀ v_ground(t) (a moving belt makes the constraint rheonomic).
+    Drift: nᵀ a_p + ṅᵀ v_p + ċ, with ṅ from ḃ = ω × b.
+    """
+
+    rows = 1
+
+    def __init__(self, robot, frame: str, direction=(1.0, 0.0, 0.0), ground_velocity=None,
+                 ground_acceleration=None):
+        self.frame = frame
+        self.fid = robot.frame_id(frame)
+        e = np.asarray(direction, dtype=float).reshape(-1)
+        if e.size != 3 or not np.all(np.isfinite(e)) or np.linalg.norm(e) < 1e-12:
+            raise ModelError(f"skate contact on {frame!r}: direction must be a non-zero 3-vector, got {direction!r}")
+        self.direction = e / np.linalg.norm(e)
+        self.ground_velocity = ground_velocity
+        self.ground_acceleration = ground_acceleration
+        self.rheonomic = ground_velocity is not None
+        self.name = f"skate({frame})"
+
+    def _normal(self, R):
+        b = R @ self.direction
+        hn = math.hypot(b[0], b[1])
+        if hn < 1e-9:
+            raise ConstraintError(f"{self.name}: the blade is vertical, its ground normal is undefined")
+        return b, hn, (-b[1] / hn, b[0] / hn)
+
+    def _vg(self, t):
+        g = self.ground_velocity(t)
+        return float(g[0]), float(g[1])
+
+    def fill(self, model, data, q, v, t, B, c, drift=None):
+        fid = self.fid
+        oMf = pin.updateFramePlacement(model, data, fid)
+        b, hn, n = self._normal(oMf.rotation)
+        J = pin.getFrameJacobian(model, data, fid, LWA)
+        np.add(n[0] * J[0], n[1] * J[1], out=B[0])
+        c[0] = 0.0
+        if self.rheonomic:
+            gx, gy = self._vg(t)
+            c[0] = -(n[0] * gx + n[1] * gy)
+        if drift is None:
+            return
+        acc = pin.getFrameClassicalAcceleration(model, data, fid, LWA)
+        vel = pin.getFrameVelocity(model, data, fid, LWA)
+        ap, vp, w = acc.linear, vel.linear, vel.angular
+        bdot = _cross(w, b)
+        hx, hy = b[0] / hn, b[1] / hn
+        proj = hx * bdot[0] + hy * bdot[1]
+        dhx, dhy = (bdot[0] - proj * hx) / hn, (bdot[1] - proj * hy) / hn
+        ndot = (-dhy, dhx)
+        drift[0] = n[0] * ap[0] + n[1] * ap[1] + ndot[0] * vp[0] + ndot[1] * vp[1]
+        if self.rheonomic:
+            gx, gy = self._vg(t)
+            if self.ground_acceleration is not None:
+                ax, ay = (float(x) for x in self.ground_acceleration(t)[:2])
+            else:
+                h = 1e-6 * max(1.0, abs(t))
+                gp, gm = self._vg(t + h), self._vg(t - h)
+                ax, ay = (gp[0] - gm[0]) / (2 * h), (gp[1] - gm[1]) / (2 * h)
+            drift[0] -= ndot[0] * gx + ndot[1] * gy + n[0] * ax + n[1] * ay
+
+
+class VelocityConstraint(Constraint):
+    """A constraint written down literally: B(q, t) v + c(q, t) = 0 (Eq. 15).
+
+    Parameters
+    ----------
+    B : callable ``B(q, t)`` returning a (rows x k) array.
+    c : optional callable ``c(q, t)`` returning ``rows`` numbers (default 0).
+    drift : optional callable ``drift(q, v, t)`` returning Ḃ v + ċ; without it the drift is a
+        central difference of B v + c along the flow (q ⊕ ±δ v, t ± δ), δ = 1e-6.
+    joints : optional list of k one-dof joint names; then ``q`` and the columns of B refer to
+        these joints in this order (so a paper's coordinate order can be kept), else to the
+        full Pinocchio q and v.
+    """
+
+    def __init__(self, robot, B, c=None, drift=None, joints=None, name="user", t0=0.0):
+        self.model = robot.model
+        self._B, self._c, self._drift = B, c, drift
+        self.rheonomic = c is not None
+        self.name = name
+        if joints is None:
+            self.iq = None
+            self.iv = None
+        else:
+            iq, iv = [], []
+            for jn in joints:
+                j = robot.model.joints[robot.joint_id(jn)]
+                if j.nq != 1 or j.nv != 1:
+                    raise ModelError(f"{name}: joint {jn!r} has nq={j.nq}, nv={j.nv}; 'joints' takes one-dof joints only")
+                iq.append(j.idx_q)
+                iv.append(j.idx_v)
+            self.iq, self.iv = np.array(iq), np.array(iv)
+        q0 = pin.neutral(robot.model)
+        B0 = np.atleast_2d(np.asarray(B(self._sel_q(q0), t0), dtype=float))
+        ncol = robot.nv if joints is None else len(joints)
+        if B0.shape[1] != ncol:
+            raise ModelError(f"{name}: B has {B0.shape[1]} columns, expected {ncol}")
+        self.rows = B0.shape[0]
+        self._h = 1e-6
+
+    def _sel_q(self, q):
+        return q if self.iq is None else q[self.iq]
+
+    def _sel_v(self, v):
+        return v if self.iv is None else v[self.iv]
+
+    def _value(self, q, v, t):
+        qs = self._sel_q(q)
+        r = np.asarray(self._B(qs, t), dtype=float) @ self._sel_v(v)
+        if self._c is not None:
+            r = r + np.asarray(self._c(qs, t), dtype=float)
+        return r
+
+    def fill(self, model, data, q, v, t, B, c, drift=None):
+        qs = self._sel_q(q)
+        Bk = np.asarray(self._B(qs, t), dtype=float)
+        if self.iv is None:
+            B[:] = Bk
+        else:
+            B[:] = 0.0
+            B[:, self.iv] = Bk
+        c[:] = 0.0 if self._c is None else np.asarray(self._c(qs, t), dtype=float)
+        if drift is None:
+            return
+        if self._drift is not None:
+            drift[:] = np.asarray(self._drift(qs, self._sel_v(v), t), dtype=float)
+            return
+        h = self._h
+        qp = pin.integrate(model, q, h * v)
+        qm = pin.integrate(model, q, -h * v)
+        drift[:] = (self._value(qp, v, t + h) - self._value(qm, v, t - h)) / (2 * h)

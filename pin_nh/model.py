@@ -1,0 +1,207 @@
+"""Robots as Pinocchio models: loading URDFs with a root joint, locking joints, energies.
+
+A :class:`Robot` keeps the Pinocchio ``model`` that is simulated (after locking the joints a
+scene does not move, via ``pin.buildReducedModel``), how it was built, and loads geometry only
+when something asks for it (playback), since meshes are the slowest part of loading a robot.
+
+Configurations live on a Lie group (``nq`` may differ from ``nv``: planar root 4/3, free flyer
+7/6, URDF continuous joints 2/1); pin_nh only ever moves them with ``pin.integrate``.
+"""
+from __future__ import annotations
+
+import functools
+import importlib.metadata
+import importlib.resources
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import ModelError, did_you_mean
+
+ROOT_JOINTS = ("none", "planar", "freeflyer")
+ROOT_JOINT_NAME = "root_joint"
+
+
+def robots_dir() -> Path:
+    """Folder of the robot descriptions shipped with pin_nh (``robots/`` in the source tree)."""
+    return Path(str(importlib.resources.files("pin_nh.robots")))
+
+
+@functools.lru_cache(maxsize=1)
+def example_robot_data_share() -> Path:
+    """The ``share`` folder that holds ``example-robot-data/robots`` (the 6.x data package).
+
+    example-robot-data 6 installs only data under a cmeel prefix; its Python loaders live in a
+    separate package pinned to the 5.0.0 data. pin_nh reads the 6.x files directly, so that a
+    plain ``pip install`` is all it needs.
+    """
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError as exc:  # pragma: no cover - declared dependency
+        raise ModelError("example-robot-data is not installed: pip install 'example-robot-data>=6'") from exc
+    share = Path(str(dist.locate_file("cmeel.prefix/share")))
+    if not (share / "example-robot-data" / "robots").is_dir():
+        raise ModelError(f"example-robot-data is installed but {share / 'example-robot-data/robots'} is missing")
+    return share
+
+
+def resolve_urdf(path: str | Path) -> Path:
+    """Resolve ``path``: a file, ``builtin:NAME`` (shipped robot) or ``example-robot-data:REL``."""
+    s = str(path)
+    if s.startswith("builtin:"):
+        name = s.split(":", 1)[1]
+        p = robots_dir() / name / f"{name}.urdf"
+    elif s.startswith("example-robot-data:"):
+        p = example_robot_data_share() / "example-robot-data" / "robots" / s.split(":", 1)[1]
+    else:
+        p = Path(s)
+    if not p.is_file():
+        raise ModelError(f"URDF file not found: {p}")
+    return p
+
+
+def _root_joint_model(kind: str):
+    if kind not in ROOT_JOINTS:
+        raise ModelError(f"root_joint {did_you_mean(kind, ROOT_JOINTS)}")
+    return {"none": None, "planar": pin.JointModelPlanar(), "freeflyer": pin.JointModelFreeFlyer()}[kind]
+
+
+class Robot:
+    """A Pinocchio model to simulate, with the recipe it was built from.
+
+    Parameters
+    ----------
+    urdf : path to the URDF (or ``builtin:NAME`` / ``example-robot-data:REL``).
+    root_joint : ``"none"``, ``"planar"`` or ``"freeflyer"``.
+    lock_joints : names of joints removed from the simulated model, held at ``lock_q``.
+    lock_q : ``{joint: value or list}`` the locked joints are held at (default: neutral).
+    package_dirs : folders searched for ``package://`` mesh paths (example-robot-data's is added).
+    """
+
+    def __init__(self, urdf, root_joint="none", lock_joints=(), lock_q=None, package_dirs=()):
+        self.urdf_path = resolve_urdf(urdf)
+        self.root_joint = root_joint
+        self.package_dirs = [str(Path(p)) for p in package_dirs] + [
+            str(self.urdf_path.parent), str(example_robot_data_share())]
+        root = _root_joint_model(root_joint)
+        try:
+            if root is None:
+                full = pin.buildModelFromUrdf(str(self.urdf_path))
+            else:
+                full = pin.buildModelFromUrdf(str(self.urdf_path), root, ROOT_JOINT_NAME)
+        except (RuntimeError, ValueError) as exc:
+            raise ModelError(f"cannot load URDF {self.urdf_path}: {exc}") from exc
+        self.full_model = full
+        self.lock_joints = list(lock_joints)
+        self.q_ref = pin.neutral(full)
+        for name in self.lock_joints:
+            if not full.existJointName(name):
+                raise ModelError(f"lock_joints: joint {did_you_mean(name, list(full.names)[1:])}")
+        for name, value in (lock_q or {}).items():
+            if name not in self.lock_joints:
+                raise ModelError(f"lock value given for {name!r}, which is not in lock_joints {self.lock_joints}")
+            j = full.joints[full.getJointId(name)]
+            val = np.atleast_1d(np.asarray(value, dtype=float))
+            if val.size != j.nq:
+                raise ModelError(f"lock value of {name!r} has {val.size} entries, the joint has nq = {j.nq}")
+            self.q_ref[j.idx_q:j.idx_q + j.nq] = val
+        self._lock_ids = [full.getJointId(n) for n in self.lock_joints]
+        if self._lock_ids:
+            self.model = pin.buildReducedModel(full, self._lock_ids, self.q_ref)
+        else:
+            self.model = full
+        self.data = self.model.createData()
+        self._geometry = {}
+
+    # --- names and indices -------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        return self.model.name
+
+    @property
+    def nq(self) -> int:
+        return self.model.nq
+
+    @property
+    def nv(self) -> int:
+        return self.model.nv
+
+    def joint_names(self):
+        """Names of the simulated model's joints (universe excluded)."""
+        return list(self.model.names)[1:]
+
+    def joint_id(self, name: str) -> int:
+        if not self.model.existJointName(name):
+            locked = f" ({name!r} is locked)" if name in self.lock_joints else ""
+            raise ModelError(f"joint {did_you_mean(name, self.joint_names())}{locked}")
+        return self.model.getJointId(name)
+
+    def frame_id(self, name: str) -> int:
+        if not self.model.existFrame(name):
+            names = sorted({f.name for f in self.model.frames})
+            raise ModelError(f"frame {did_you_mean(name, names)}")
+        return self.model.getFrameId(name)
+
+    def q_slice(self, name: str) -> slice:
+        j = self.model.joints[self.joint_id(name)]
+        return slice(j.idx_q, j.idx_q + j.nq)
+
+    def v_slice(self, name: str) -> slice:
+        j = self.model.joints[self.joint_id(name)]
+        return slice(j.idx_v, j.idx_v + j.nv)
+
+    def is_vector_space(self) -> bool:
+        """True if every joint is additive (q + v is exact): then no Lie-group chart is needed.
+
+        Revolute/prismatic joints and unbounded revolutes (SO(2), commutative) qualify;
+        planar, free-flyer and spherical joints do not.
+        """
+        for j in self.model.joints[1:]:
+            short = j.shortname()
+            if not (short.startswith(("JointModelR", "JointModelP")) and "Planar" not in short):
+                return False
+        return True
+
+    # --- energies ----------------------------------------------------------------------
+    def kinetic_energy(self, q, v) -> float:
+        """T = ½ vᵀ M(q) v (Eq. 4)."""
+        return float(pin.computeKineticEnergy(self.model, self.data, q, v))
+
+    def potential_energy(self, q) -> float:
+        """U(q): gravity potential (Eq. 4)."""
+        return float(pin.computePotentialEnergy(self.model, self.data, q))
+
+    def energy(self, q, v) -> float:
+        """H(q, v) = T + U (Eq. 4)."""
+        return self.kinetic_energy(q, v) + self.potential_energy(q)
+
+    # --- geometry (loaded on demand) ---------------------------------------------------
+    def geometry_model(self, kind: str = "visual") -> pin.GeometryModel:
+        """Visual or collision geometry of the simulated (reduced) model, loaded on first use."""
+        if kind not in ("visual", "collision"):
+            raise ModelError(f"geometry kind {did_you_mean(kind, ['visual', 'collision'])}")
+        if kind not in self._geometry:
+            gtype = pin.GeometryType.VISUAL if kind == "visual" else pin.GeometryType.COLLISION
+            try:
+                geom = pin.buildGeomFromUrdf(self.full_model, str(self.urdf_path), gtype,
+                                             package_dirs=self.package_dirs)
+            except (RuntimeError, ValueError) as exc:
+                raise ModelError(f"cannot load {kind} geometry of {self.urdf_path}: {exc}") from exc
+            if self._lock_ids:
+                _, geom = pin.buildReducedModel(self.full_model, geom, self._lock_ids, self.q_ref)
+            self._geometry[kind] = geom
+        return self._geometry[kind]
+
+    def __repr__(self):
+        locked = f", {len(self.lock_joints)} joints locked" if self.lock_joints else ""
+        return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, root={self.root_joint}{locked})"
+
+
+def full_configuration(robot: Robot, q_reduced) -> np.ndarray:
+    """The full model's configuration for a reduced one (locked joints at their lock value)."""
+    q_full = robot.q_ref.copy()
+    for jr, name in zip(robot.model.joints[1:], robot.joint_names()):
+        jf = robot.full_model.joints[robot.full_model.getJointId(name)]
+        q_full[jf.idx_q:jf.idx_q + jf.nq] = q_reduced[jr.idx_q:jr.idx_q + jr.nq]
+    return q_full

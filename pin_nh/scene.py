@@ -1,0 +1,377 @@
+"""Scenes: a robot, its contacts, initial state, inputs and run settings, from TOML.
+
+The format (every key is checked; an unknown one is an error naming the valid keys)::
+
+    [robot]
+    urdf = "robot.urdf"            # relative to the scene file; or builtin = "rolling_wheel"
+    package_dirs = ["meshes"]      # optional, for package:// mesh paths
+    root_joint = "planar"          # "none" | "planar" | "freeflyer"
+    lock_joints = ["arm_1_joint"]  # removed from the model, held at their [initial] value
+
+    [[contacts]]
+    type = "rolling"               # wheel on the ground z = 0, axle = the joint axis
+    joint = "wheel_left_joint"
+    radius = 0.0985                # optional: the wheel link's collision cylinder otherwise
+
+    [[contacts]]
+    type = "skate"                 # knife edge at a frame's origin
+    frame = "blade"
+    direction = [1.0, 0.0, 0.0]    # blade direction in that frame
+
+    [initial]
+    root = [0.0, 0.0, 0.0]         # planar: x, y, yaw; free flyer: x y z roll pitch yaw
+    q = { wheel_left_joint = 0.0 }
+    v = { root = [0.5, 0.0, 0.0], wheel_left_joint = 5.0 }   # root twist in the body frame
+
+    [inputs]
+    torque = { wheel_left_joint = "2*cos(t)" }   # numbers or expressions in t
+
+    [integrator]
+    method = "ab3"                 # euler | symplectic_euler | rk4 | ab3 | scipy:RK45 | ...
+    dt = 0.01
+    T = 20.0
+
+    [stabilizer]
+    method = "velocity_correction" # none | baumgarte | velocity_correction
+    metric = "mass"                # mass | euclidean
+    energy = false
+    gamma = 5.0
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .constraints import RollingContact, SkateContact
+from .dynamics import ConstrainedSystem
+from .errors import ModelError, SceneError, did_you_mean
+from .expressions import compile_expression
+from .integrators import NAMES as INTEGRATORS
+from .model import ROOT_JOINT_NAME, Robot, robots_dir
+from .stabilizers import METRICS, NAMES as STABILIZERS
+
+KEYS = {
+    "": {"name", "description", "robot", "contacts", "initial", "inputs", "integrator", "stabilizer"},
+    "robot": {"urdf", "builtin", "package_dirs", "root_joint", "lock_joints"},
+    "contacts.rolling": {"type", "joint", "radius"},
+    "contacts.skate": {"type", "frame", "direction"},
+    "initial": {"root", "q", "v"},
+    "inputs": {"torque"},
+    "integrator": {"method", "dt", "T", "rtol", "atol", "save_every"},
+    "stabilizer": {"method", "metric", "energy", "gamma"},
+}
+DEFAULT_SETTINGS = {"integrator": "ab3", "dt": 0.01, "T": 10.0, "rtol": 1e-8, "atol": 1e-10, "save_every": 1,
+                    "stabilizer": "velocity_correction", "metric": "mass", "energy": False, "gamma": 5.0}
+
+
+def _check_keys(table, where):
+    if not isinstance(table, dict):
+        raise SceneError(f"[{where}] must be a table, got {type(table).__name__}")
+    valid = KEYS[where]
+    for k in table:
+        if k not in valid:
+            raise SceneError(f"unknown key {k!r} in [{where or 'top level'}]; valid keys: {', '.join(sorted(valid))}")
+
+
+def _number(value, where, positive=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise SceneError(f"{where} must be a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise SceneError(f"{where} must be > 0, got {value!r}")
+    return float(value)
+
+
+def _numbers(value, where, n=None):
+    vals = value if isinstance(value, list) else [value]
+    out = [_number(x, where) for x in vals]
+    if n is not None and len(out) != n:
+        raise SceneError(f"{where} needs {n} numbers, got {len(out)}")
+    return out
+
+
+def wheel_radius_from_urdf(urdf_path, robot, joint):
+    """Radius of the collision cylinder of the wheel link (child of ``joint``) in the URDF."""
+    root = ET.parse(urdf_path).getroot()
+    child = None
+    for j in root.iter("joint"):
+        if j.get("name") == joint:
+            c = j.find("child")
+            child = c.get("link") if c is not None else None
+    if child is None:
+        raise SceneError(f"rolling contact: joint {joint!r} not found in {urdf_path}")
+    radii = []
+    for link in root.iter("link"):
+        if link.get("name") == child:
+            for col in link.iter("collision"):
+                cyl = col.find("geometry/cylinder")
+                if cyl is not None and cyl.get("radius") is not None:
+                    radii.append(float(cyl.get("radius")))
+    if not radii:
+        raise SceneError(f"rolling contact on {joint!r}: no 'radius' given and link {child!r} has no "
+                         "collision cylinder to read it from; add radius = <metres>")
+    return max(radii)
+
+
+@dataclass
+class Scene:
+    """A loaded scene: robot, constraints, applied forces, initial state, run settings."""
+
+    name: str
+    robot: Robot
+    constraints: list
+    forces: object
+    q0: np.ndarray
+    v0: np.ndarray
+    settings: dict = field(default_factory=lambda: dict(DEFAULT_SETTINGS))
+    path: Path | None = None
+    description: str = ""
+    torque_exprs: dict = field(default_factory=dict)
+
+    def system(self, **kw) -> ConstrainedSystem:
+        return ConstrainedSystem(self.robot, self.constraints, self.forces, **kw)
+
+    def run(self, progress=False, **overrides):
+        """Simulate with the scene's settings, overridden by keyword arguments."""
+        from .simulate import simulate
+        st = dict(self.settings)
+        for k, v in overrides.items():
+            if k not in st:
+                raise SceneError(f"unknown setting {k!r}; valid: {', '.join(sorted(st))}")
+            if v is not None:
+                st[k] = v
+        return simulate(self.system(), self.q0, self.v0, T=st["T"], dt=st["dt"], integrator=st["integrator"],
+                        stabilizer=st["stabilizer"], gamma=st["gamma"], metric=st["metric"],
+                        energy=st["energy"], rtol=st["rtol"], atol=st["atol"], save_every=st["save_every"],
+                        progress=progress, scene=self.name)
+
+
+def _joint_config(robot, name, value, where):
+    """q entries for a joint given as angle/position (continuous joints: an angle)."""
+    j = robot.model.joints[robot.joint_id(name)]
+    vals = _numbers(value, where)
+    if j.nq == 2 and j.nv == 1 and len(vals) == 1:   # unbounded revolute: cos, sin
+        return j, [math.cos(vals[0]), math.sin(vals[0])]
+    if len(vals) != j.nq:
+        raise SceneError(f"{where}: joint {name!r} needs {j.nq} numbers, got {len(vals)}")
+    return j, vals
+
+
+def _root_config(kind, value, where):
+    if kind == "planar":
+        x, y, yaw = _numbers(value, where, 3)
+        return [x, y, math.cos(yaw), math.sin(yaw)]
+    if kind == "freeflyer":
+        x, y, z, r, p, yw = _numbers(value, where, 6)
+        quat = pin.Quaternion(pin.rpy.rpyToMatrix(r, p, yw)).coeffs()
+        return [x, y, z, *quat]
+    raise SceneError(f"{where}: the robot has no root joint (root_joint = 'none')")
+
+
+def _robot_joint_names(urdf_path):
+    root = ET.parse(urdf_path).getroot()
+    return [j.get("name") for j in root.iter("joint") if j.get("type") != "fixed"]
+
+
+def load_scene(source, name=None) -> Scene:
+    """Load a scene from a TOML file path or a dictionary (``source``)."""
+    if isinstance(source, dict):
+        doc, base = source, Path.cwd()
+        path = None
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise SceneError(f"scene file not found: {path}")
+        try:
+            doc = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise SceneError(f"{path}: invalid TOML: {exc}") from exc
+        base = path.parent
+    _check_keys(doc, "")
+    name = name or doc.get("name") or (path.stem if path else "scene")
+    rob = doc.get("robot")
+    if rob is None:
+        raise SceneError("a scene needs a [robot] table with 'urdf' or 'builtin'")
+    _check_keys(rob, "robot")
+    if ("urdf" in rob) == ("builtin" in rob):
+        raise SceneError("[robot] needs exactly one of 'urdf' (a path) or 'builtin' (a shipped robot name)")
+    if "builtin" in rob:
+        bname = rob["builtin"]
+        avail = sorted(p.name for p in robots_dir().iterdir() if (p / f"{p.name}.urdf").is_file())
+        if bname not in avail:
+            raise SceneError(f"[robot] builtin {did_you_mean(bname, avail)}")
+        urdf = f"builtin:{bname}"
+    else:
+        u = str(rob["urdf"])
+        urdf = u if ":" in u.split("/")[0] and not Path(u).is_absolute() else str((base / u).resolve())
+    pkg = [str((base / p).resolve()) for p in rob.get("package_dirs", [])]
+    root_joint = rob.get("root_joint", "none")
+    lock = rob.get("lock_joints", [])
+    if not isinstance(lock, list) or not all(isinstance(x, str) for x in lock):
+        raise SceneError("[robot] lock_joints must be a list of joint names")
+
+    init = doc.get("initial", {})
+    _check_keys(init, "initial")
+    qinit = init.get("q", {})
+    vinit = init.get("v", {})
+    for k, tbl in (("q", qinit), ("v", vinit)):
+        if not isinstance(tbl, dict):
+            raise SceneError(f"[initial] {k} must be a table {{ joint = value }}, got {tbl!r}")
+    lock_q = {}
+    try:
+        from .model import resolve_urdf
+        urdf_path = resolve_urdf(urdf)
+        if lock:
+            names = _robot_joint_names(urdf_path)
+            for jn in lock:
+                if jn not in names:
+                    raise SceneError(f"[robot] lock_joints: joint {did_you_mean(jn, names)}")
+            for jn in lock:
+                if jn in qinit:
+                    lock_q[jn] = qinit[jn]
+                if jn in vinit:
+                    raise SceneError(f"[initial] v: joint {jn!r} is locked (in lock_joints) and cannot move")
+        robot = Robot(urdf, root_joint=root_joint, lock_joints=lock, lock_q=lock_q, package_dirs=pkg)
+    except ModelError as exc:
+        raise SceneError(str(exc)) from exc
+
+    model = robot.model
+    q0 = pin.neutral(model)
+    v0 = np.zeros(model.nv)
+    if "root" in init:
+        if root_joint == "none":
+            raise SceneError("[initial] root given but root_joint = 'none'")
+        j = model.joints[robot.joint_id(ROOT_JOINT_NAME)]
+        q0[j.idx_q:j.idx_q + j.nq] = _root_config(root_joint, init["root"], "[initial] root")
+    for jn, val in qinit.items():
+        if jn in lock:
+            continue
+        j, vals = _joint_config(robot, jn, val, f"[initial] q.{jn}")
+        q0[j.idx_q:j.idx_q + j.nq] = vals
+    for jn, val in vinit.items():
+        key = ROOT_JOINT_NAME if jn == "root" else jn
+        j = model.joints[robot.joint_id(key)]
+        v0[j.idx_v:j.idx_v + j.nv] = _numbers(val, f"[initial] v.{jn}", j.nv)
+
+    constraints = []
+    contacts = doc.get("contacts", [])
+    if not isinstance(contacts, list):
+        raise SceneError("contacts must be an array of tables: [[contacts]]")
+    for i, con in enumerate(contacts):
+        if not isinstance(con, dict) or "type" not in con:
+            raise SceneError(f"[[contacts]] #{i + 1} needs a 'type' (rolling or skate)")
+        kind = con["type"]
+        if kind not in ("rolling", "skate"):
+            raise SceneError(f"[[contacts]] #{i + 1} type {did_you_mean(kind, ['rolling', 'skate'])}")
+        _check_keys(con, f"contacts.{kind}")
+        try:
+            if kind == "rolling":
+                if "joint" not in con:
+                    raise SceneError(f"[[contacts]] #{i + 1} (rolling) needs 'joint'")
+                r = con.get("radius")
+                if r is None:
+                    robot.joint_id(con["joint"])
+                    r = wheel_radius_from_urdf(robot.urdf_path, robot, con["joint"])
+                else:
+                    r = _number(r, f"[[contacts]] #{i + 1} radius", positive=True)
+                constraints.append(RollingContact(robot, con["joint"], r))
+            else:
+                if "frame" not in con:
+                    raise SceneError(f"[[contacts]] #{i + 1} (skate) needs 'frame'")
+                d = _numbers(con.get("direction", [1.0, 0.0, 0.0]), f"[[contacts]] #{i + 1} direction", 3)
+                constraints.append(SkateContact(robot, con["frame"], d))
+        except ModelError as exc:
+            raise SceneError(f"[[contacts]] #{i + 1}: {exc}") from exc
+
+    inputs = doc.get("inputs", {})
+    _check_keys(inputs, "inputs")
+    torque = inputs.get("torque", {})
+    if not isinstance(torque, dict):
+        raise SceneError("[inputs] torque must be a table { joint = number or expression }")
+    funcs = []
+    for jn, expr in torque.items():
+        try:
+            j = model.joints[robot.joint_id(jn)]
+        except ModelError as exc:
+            raise SceneError(f"[inputs] torque: {exc}") from exc
+        if j.nv != 1:
+            raise SceneError(f"[inputs] torque: joint {jn!r} has {j.nv} velocity components; torques take one-dof joints")
+        try:
+            funcs.append((j.idx_v, compile_expression(expr)))
+        except Exception as exc:
+            raise SceneError(f"[inputs] torque.{jn}: {exc}") from exc
+    forces = _torques(model.nv, funcs) if funcs else None
+
+    settings = dict(DEFAULT_SETTINGS)
+    integ = doc.get("integrator", {})
+    _check_keys(integ, "integrator")
+    if "method" in integ:
+        if integ["method"] not in INTEGRATORS:
+            raise SceneError(f"[integrator] method {did_you_mean(integ['method'], INTEGRATORS)}")
+        settings["integrator"] = integ["method"]
+    for k in ("dt", "T", "rtol", "atol"):
+        if k in integ:
+            settings[k] = _number(integ[k], f"[integrator] {k}", positive=True)
+    if "save_every" in integ:
+        se = integ["save_every"]
+        if isinstance(se, bool) or not isinstance(se, int) or se < 1:
+            raise SceneError(f"[integrator] save_every must be a whole number >= 1, got {se!r}")
+        settings["save_every"] = se
+    stab = doc.get("stabilizer", {})
+    _check_keys(stab, "stabilizer")
+    if "method" in stab:
+        if stab["method"] not in STABILIZERS:
+            raise SceneError(f"[stabilizer] method {did_you_mean(stab['method'], STABILIZERS)}")
+        settings["stabilizer"] = stab["method"]
+    if "metric" in stab:
+        if stab["metric"] not in METRICS:
+            raise SceneError(f"[stabilizer] metric {did_you_mean(stab['metric'], METRICS)}")
+        settings["metric"] = stab["metric"]
+    if "energy" in stab:
+        if not isinstance(stab["energy"], bool):
+            raise SceneError(f"[stabilizer] energy must be true or false, got {stab['energy']!r}")
+        settings["energy"] = stab["energy"]
+    if "gamma" in stab:
+        settings["gamma"] = _number(stab["gamma"], "[stabilizer] gamma")
+        if settings["gamma"] < 0:
+            raise SceneError(f"[stabilizer] gamma must be >= 0, got {stab['gamma']!r}")
+    return Scene(name=name, robot=robot, constraints=constraints, forces=forces, q0=q0, v0=v0,
+                 settings=settings, path=path, description=str(doc.get("description", "")),
+                 torque_exprs=dict(torque))
+
+
+def _torques(nv, funcs):
+    tau = np.zeros(nv)
+
+    def forces(t, q, v):
+        for i, f in funcs:
+            tau[i] = f(t)
+        return tau
+    return forces
+
+
+def builtin_scenes() -> dict:
+    """Built-in scene names → TOML paths; ``rolling_wheel`` first (the default)."""
+    found = {}
+    for p in sorted(robots_dir().iterdir()):
+        f = p / f"{p.name}.toml"
+        if f.is_file():
+            found[p.name] = f
+    order = ["rolling_wheel"] + [n for n in found if n != "rolling_wheel"]
+    return {n: found[n] for n in order if n in found}
+
+
+def get_scene(name_or_path) -> Scene:
+    """A built-in scene by name, or a scene file by path."""
+    s = str(name_or_path)
+    scenes = builtin_scenes()
+    if s in scenes:
+        return load_scene(scenes[s], name=s)
+    if s.endswith(".toml") or Path(s).is_file():
+        return load_scene(s)
+    raise SceneError(f"scene {did_you_mean(s, scenes)} (or give a path to a .toml scene file)")

@@ -1,0 +1,209 @@
+"""Constraint stabilizers, each wrapping an integrator (the integrator does not know them).
+
+* :class:`NoStabilization` — constraints only at acceleration level; the violation drifts
+  with the truncation error of the integrator.
+* :class:`Baumgarte` — Eq. 3, Φ̇ + γ Φ = 0 with Φ = B v + c, through the right-hand side.
+  Stable with AB3 only while hγ < 6/11 (AB3's real stability interval).
+* :class:`VelocityCorrection` — Eq. 14/16: after every step (and once at the start, which
+  repairs an inconsistent initial state such as the paper's) the velocity is replaced by its
+  minimum-norm projection onto {B v + c = 0}. ``metric="mass"`` (the default) measures the
+  correction with M: it is the impulse of least kinetic energy, the physical answer, and it
+  does not depend on the units of the coordinates; ``metric="euclidean"`` is the paper's
+  Eq. 13 literally. They coincide when M ∝ I (the paper's wheel).
+* :class:`EnergyRescaling` — Eq. 17b on top of the velocity correction, generalised to
+  driven systems: the velocity is scaled so that H = H0 + W, W the work of the
+  non-conservative forces integrated with the step (W = 0 recovers Eq. 5/17b). With c ≠ 0
+  only the part of v in the null space of B is scaled, v = v_p + s v_h with v_p the
+  minimum-kinetic-energy solution of B v_p = -c; v_p and v_h are M-orthogonal, so
+  T = T_p + s² T_h and B v + c = 0 is kept. A step is not rescaled, and the skip counted,
+  when T_h is ~0 (at rest) or the target is below U + T_p: never a NaN.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import InputError, did_you_mean
+
+METRICS = ("mass", "euclidean")
+
+
+class NoStabilization:
+    """Pass-through: the integrator alone on the acceleration-level equations."""
+
+    name = "none"
+
+    def __init__(self, integrator):
+        self.integrator = integrator
+
+    def params(self) -> dict:
+        return {}
+
+    def _fun(self, system):
+        return system.rhs
+
+    def init(self, system, state, h, space, **kw):
+        self.system = system
+        return self.integrator.init(self._fun(system), state, h, space, **kw)
+
+    def step(self, s):
+        self.integrator.step(s)
+
+    def counters(self) -> dict:
+        return {}
+
+
+class Baumgarte(NoStabilization):
+    """Baumgarte stabilization, Eq. 3: B v̇ + Ḃ v + ċ = -γ (B v + c)."""
+
+    name = "baumgarte"
+
+    def __init__(self, integrator, gamma=5.0):
+        super().__init__(integrator)
+        if not (math.isfinite(gamma) and gamma >= 0):
+            raise InputError(f"Baumgarte gain gamma must be a finite number >= 0, got {gamma!r}")
+        self.gamma = float(gamma)
+
+    def params(self):
+        return {"gamma": self.gamma}
+
+    def _fun(self, system):
+        g = self.gamma
+        rhs = system.rhs
+        return lambda t, q, v: rhs(t, q, v, g)
+
+
+class VelocityCorrection(NoStabilization):
+    """Velocity correction, Eq. 14/16, after every integration step."""
+
+    name = "velocity_correction"
+
+    def __init__(self, integrator, metric="mass"):
+        super().__init__(integrator)
+        if metric not in METRICS:
+            raise InputError(f"metric {did_you_mean(metric, METRICS)}")
+        self.metric = metric
+        self.corrections = 0
+        self.max_correction = 0.0
+        self.initial_correction = {}
+
+    def params(self):
+        return {"metric": self.metric}
+
+    def init(self, system, state, h, space, **kw):
+        self.system = system
+        x = state.copy()
+        res0 = system.residual(x.t, x.q, x.v)
+        T0 = system.kinetic_energy(x.q, x.v)
+        v, dv, impulse = system.project(x.t, x.q, x.v, self.metric)
+        x.v = v
+        T1 = system.kinetic_energy(x.q, v)
+        self.initial_correction = {
+            "residual_before": res0,
+            "residual_after": system.residual(x.t, x.q, v),
+            "velocity_change_norm": float(np.linalg.norm(dv)),
+            "impulse": [float(a) for a in impulse],
+            "kinetic_energy_before": T0,
+            "kinetic_energy_after": T1,
+            "kinetic_energy_change": T1 - T0,
+        }
+        return self.integrator.init(self._fun(system), x, h, space, **kw)
+
+    def _correct(self, s):
+        x = s.state
+        v, dv, _ = self.system.project(x.t, x.q, x.v, self.metric)
+        self.corrections += 1
+        n = float(np.abs(dv).max()) if dv.size else 0.0
+        if n > self.max_correction:
+            self.max_correction = n
+        return v
+
+    def step(self, s):
+        self.integrator.step(s)
+        self.integrator.set_velocity(s, self._correct(s))
+
+    def counters(self):
+        return {"corrections": self.corrections, "max_velocity_correction": self.max_correction,
+                "initial_correction": self.initial_correction}
+
+
+class EnergyRescaling(VelocityCorrection):
+    """Velocity correction followed by energy rescaling to H0 + W (Eq. 17a-b, generalised)."""
+
+    name = "energy"
+
+    def __init__(self, integrator, metric="mass", rest_tol=1e-14):
+        super().__init__(integrator, metric)
+        self.rest_tol = float(rest_tol)
+        self.rescalings = 0
+        self.skipped_at_rest = 0
+        self.skipped_below_potential = 0
+        self.max_scale_deviation = 0.0
+        self.H0 = None
+
+    def params(self):
+        return {"metric": self.metric, "energy": True}
+
+    def init(self, system, state, h, space, **kw):
+        s = super().init(system, state, h, space, **kw)
+        x = s.state
+        self.H0 = system.energy(x.q, x.v)
+        self._scale = max(1.0, abs(self.H0))
+        return s
+
+    def rescale(self, t, q, v, w):
+        """Eq. 17b with target H0 + W; returns the rescaled velocity (or v, counted, if not)."""
+        system = self.system
+        if system.rheonomic:
+            vp, _, _ = system.project(t, q, np.zeros_like(v), "mass")
+        else:
+            vp = None
+        vh = v if vp is None else v - vp
+        Th = system.kinetic_energy(q, vh)
+        Tp = 0.0 if vp is None else system.kinetic_energy(q, vp)
+        target = self.H0 + w - system.potential_energy(q) - Tp
+        if Th <= self.rest_tol * self._scale:
+            self.skipped_at_rest += 1
+            return v
+        if target <= 0.0:
+            self.skipped_below_potential += 1
+            return v
+        k = math.sqrt(target / Th)
+        self.rescalings += 1
+        dev = abs(k - 1.0)
+        if dev > self.max_scale_deviation:
+            self.max_scale_deviation = dev
+        return k * vh if vp is None else vp + k * vh
+
+    def step(self, s):
+        self.integrator.step(s)
+        v = self._correct(s)
+        x = s.state
+        self.integrator.set_velocity(s, self.rescale(x.t, x.q, v, x.w))
+
+    def counters(self):
+        c = super().counters()
+        c.update(rescalings=self.rescalings, rescale_skipped_at_rest=self.skipped_at_rest,
+                 rescale_skipped_below_potential=self.skipped_below_potential,
+                 max_scale_deviation=self.max_scale_deviation, H0=self.H0)
+        return c
+
+
+NAMES = ("none", "baumgarte", "velocity_correction")
+
+
+def make_stabilizer(name, integrator, gamma=5.0, metric="mass", energy=False):
+    """A stabilizer by name wrapping ``integrator``; ``energy=True`` adds rescaling (Eq. 17b)."""
+    if name not in NAMES:
+        raise InputError(f"stabilizer {did_you_mean(name, NAMES)}")
+    if energy and name != "velocity_correction":
+        raise InputError("energy rescaling works on top of the velocity correction: "
+                         "use stabilizer 'velocity_correction' with energy")
+    if name == "none":
+        return NoStabilization(integrator)
+    if name == "baumgarte":
+        return Baumgarte(integrator, gamma)
+    if energy:
+        return EnergyRescaling(integrator, metric)
+    return VelocityCorrection(integrator, metric)

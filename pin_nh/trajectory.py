@@ -1,0 +1,104 @@
+"""The result of a run: saved states, residuals, energies, and a summary; atomic, reproducible files."""
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ARRAYS = ("t", "q", "v", "constraint_residual", "energy", "work")
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def npz_bytes(arrays: dict) -> bytes:
+    """An ``.npz`` archive with fixed timestamps, so equal arrays give equal bytes."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
+        for name in sorted(arrays):
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.external_attr = 0o644 << 16
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.ascontiguousarray(arrays[name]), allow_pickle=False)
+            zf.writestr(info, member.getvalue())
+    return buf.getvalue()
+
+
+def json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+@dataclass
+class Trajectory:
+    """Saved states of a run.
+
+    ``t`` (N), ``q`` (N x nq), ``v`` (N x nv), ``constraint_residual`` (N, ‖B v + c‖₂),
+    ``energy`` (N, H = T + U), ``work`` (N, work W of the non-conservative forces since t0).
+    ``status`` is ``"ok"``, ``"diverged"`` or ``"interrupted"``; ``summary`` holds the run's
+    settings, counters and figures (what ``summary.json`` contains).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    constraint_residual: np.ndarray
+    energy: np.ndarray
+    work: np.ndarray
+    status: str = "ok"
+    message: str = ""
+    summary: dict = field(default_factory=dict)
+
+    def __len__(self):
+        return len(self.t)
+
+    @property
+    def energy_error(self):
+        """|H - (H0 + W)| at each saved time."""
+        return np.abs(self.energy - (self.energy[0] + self.work))
+
+    def arrays(self) -> dict:
+        return {k: getattr(self, k) for k in ARRAYS}
+
+    def save(self, out_dir) -> dict:
+        """Write ``trajectory.npz`` and ``summary.json`` into ``out_dir`` (atomically)."""
+        out = Path(out_dir)
+        _atomic_write(out / "trajectory.npz", npz_bytes(self.arrays()))
+        summary = dict(self.summary, status=self.status, message=self.message)
+        text = json.dumps(summary, indent=2, sort_keys=True, default=json_default, allow_nan=False)
+        _atomic_write(out / "summary.json", (text + "\n").encode())
+        return {"trajectory": out / "trajectory.npz", "summary": out / "summary.json"}
+
+    @classmethod
+    def load(cls, out_dir) -> "Trajectory":
+        out = Path(out_dir)
+        with np.load(out / "trajectory.npz", allow_pickle=False) as z:
+            arrays = {k: z[k] for k in ARRAYS}
+        summary = json.loads((out / "summary.json").read_text())
+        return cls(**arrays, status=summary.get("status", "ok"), message=summary.get("message", ""),
+                   summary=summary)
