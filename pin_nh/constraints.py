@@ -58,6 +58,10 @@ class Constraint:
     def describe(self) -> str:
         return self.name
 
+    def point(self, model, data):
+        """World position of the contact point (after forward kinematics), or None."""
+        return None
+
 
 class RollingContact(Constraint):
     """A wheel rolling without slipping on the ground plane z = 0.
@@ -88,12 +92,11 @@ class RollingContact(Constraint):
         self._s = np.zeros(3)
         self._S2 = np.zeros((2, 3))
 
-    def contact_point(self, data):
-        """World position of the contact point and the unit vector d (centre → contact)."""
+    def point(self, model, data):
+        """World position of the geometric contact point p = C + r d."""
         oMi = data.oMi[self.jid]
-        a = oMi.rotation @ self.axis
-        d = self._down(a)
-        return oMi.translation + self.radius * np.asarray(d), np.asarray(d)
+        d = np.asarray(self._down(oMi.rotation @ self.axis))
+        return oMi.translation + self.radius * d
 
     def _down(self, a):
         az = a[2]
@@ -165,6 +168,9 @@ class SkateContact(Constraint):
         if hn < 1e-9:
             raise ConstraintError(f"{self.name}: the blade is vertical, its ground normal is undefined")
         return b, hn, (-b[1] / hn, b[0] / hn)
+
+    def point(self, model, data):
+        return pin.updateFramePlacement(model, data, self.fid).translation.copy()
 
     def _vg(self, t):
         g = self.ground_velocity(t)

@@ -75,6 +75,12 @@ class IntegratorState:
     nstep: int = 0
     nfev: int = 0
     extra: dict = field(default_factory=dict)
+    t0: float = 0.0
+
+    def advance_time(self):
+        """Count the step and set t = t0 + n h (no round-off accumulated over the steps)."""
+        self.nstep += 1
+        self.state.t = self.t0 + self.nstep * self.h
 
 
 class Integrator:
@@ -83,7 +89,7 @@ class Integrator:
     fixed_step = True
 
     def init(self, fun, state: State, h: float, space: Space) -> IntegratorState:
-        return IntegratorState(state.copy(), float(h), fun, space)
+        return IntegratorState(state.copy(), float(h), fun, space, t0=float(state.t))
 
     def step(self, s: IntegratorState) -> None:  # pragma: no cover - interface
         raise NotImplementedError
@@ -133,8 +139,7 @@ class ExplicitRungeKutta(Integrator):
         x.q = s.space.advance(x.q, h * (b @ Kq))
         x.v = x.v + h * (b @ Ka)
         x.w = x.w + h * float(b @ Kp)
-        x.t = x.t + h
-        s.nstep += 1
+        s.advance_time()
 
     def __init_subclass__(cls, **kw):
         super().__init_subclass__(**kw)
@@ -173,8 +178,7 @@ class SymplecticEuler(Integrator):
         x.v = x.v + h * a
         x.q = s.space.advance(x.q, h * x.v)
         x.w = x.w + h * p
-        x.t = x.t + h
-        s.nstep += 1
+        s.advance_time()
 
 
 class AB3(Integrator):
@@ -220,8 +224,7 @@ class AB3(Integrator):
             x.q = space.advance(q0, h * (w[0] * v0 + w[1] * k1 + w[2] * k2))
             x.v = v0 + h * (w[0] * a0 + w[1] * a1 + w[2] * a2)
             x.w = x.w + h * (w[0] * p0 + w[1] * p1 + w[2] * p2)
-        x.t = x.t + s.h
-        s.nstep += 1
+        s.advance_time()
 
 
 class ScipyIntegrator(Integrator):

@@ -1,0 +1,111 @@
+"""The ``pin-nh`` command line: ``scenes``, ``run`` (and ``python -m pin_nh``).
+
+Exit codes: 0 the run finished; 1 it diverged or was interrupted (its trajectory is still
+written); 2 bad input (a one-line message, the traceback only with ``--debug``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from pathlib import Path
+
+from .errors import PinNhError
+from .integrators import NAMES as INTEGRATORS
+from .stabilizers import METRICS, NAMES as STABILIZERS
+
+
+def _parser():
+    p = argparse.ArgumentParser(prog="pin-nh", description="Wheels and wheeled robots with exact "
+                                "nonholonomic constraints on Pinocchio.")
+    p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = p.add_subparsers(dest="command", required=True)
+    sub.add_parser("scenes", help="list the built-in scenes")
+    r = sub.add_parser("run", help="simulate a scene and write trajectory.npz and summary.json")
+    r.add_argument("scene", nargs="?", default="rolling_wheel", help="built-in scene name or path to a .toml file")
+    r.add_argument("--integrator", choices=INTEGRATORS, help="time integrator")
+    r.add_argument("--dt", type=float, help="step size (largest step for scipy methods) [s]")
+    r.add_argument("--T", type=float, help="duration [s]")
+    r.add_argument("--rtol", type=float, help="relative tolerance of scipy methods")
+    r.add_argument("--atol", type=float, help="absolute tolerance of scipy methods")
+    r.add_argument("--stabilizer", choices=STABILIZERS)
+    r.add_argument("--gamma", type=float, help="Baumgarte gain (Eq. 3)")
+    r.add_argument("--metric", choices=METRICS, help="velocity-correction metric (default mass)")
+    r.add_argument("--energy", action="store_true", default=None,
+                   help="energy rescaling to H0 + W after the velocity correction (Eq. 17b)")
+    r.add_argument("--save-every", type=int, help="keep every K-th step")
+    r.add_argument("--out", default="out", help="output folder (default ./out)")
+    r.add_argument("--plot", action="store_true", help="also write residual/energy/path PNGs")
+    r.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+    r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks on errors")
+    return p
+
+
+def _sigterm(signum, frame):
+    raise KeyboardInterrupt
+
+
+def cmd_scenes(args):
+    from .scene import builtin_scenes, load_scene
+    for name, path in builtin_scenes().items():
+        desc = ""
+        try:
+            import tomllib
+            desc = tomllib.loads(path.read_text()).get("description", "").split("\n")[0]
+        except Exception:  # a broken built-in must not hide the others
+            desc = "(unreadable scene file)"
+        print(f"{name:18s} {desc}")
+    return 0
+
+
+def cmd_run(args):
+    from .scene import get_scene
+    scene = get_scene(args.scene)
+    over = dict(integrator=args.integrator, dt=args.dt, T=args.T, rtol=args.rtol, atol=args.atol,
+                stabilizer=args.stabilizer, gamma=args.gamma, metric=args.metric, energy=args.energy,
+                save_every=args.save_every)
+    system = scene.system()
+    st = dict(scene.settings)
+    st.update({k: v for k, v in over.items() if v is not None})
+    from .simulate import simulate
+    old = signal.signal(signal.SIGTERM, _sigterm)
+    try:
+        traj = simulate(system, scene.q0, scene.v0, T=st["T"], dt=st["dt"], integrator=st["integrator"],
+                        stabilizer=st["stabilizer"], gamma=st["gamma"], metric=st["metric"],
+                        energy=st["energy"], rtol=st["rtol"], atol=st["atol"], save_every=st["save_every"],
+                        progress=not args.quiet, scene=scene.name)
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    out = Path(args.out)
+    files = traj.save(out)
+    if args.plot:
+        from .plots import plot_run
+        plot_run(traj, system, out, title=scene.name)
+    if not args.quiet:
+        s = traj.summary
+        print(f"{scene.name}: {s['integrator']} dt={s['dt']:g} T={s['T']:g} {s['stabilizer']} "
+              f"{json.dumps(s['stabilizer_params'])} -> {traj.status}; {s['steps']} steps, "
+              f"{s['rhs_evaluations']} rhs, {s['wall_time_s']:.3f} s; max residual after start "
+              f"{s['max_constraint_residual_after_start']:.3e}; wrote {files['trajectory']}")
+        if traj.message:
+            print(traj.message)
+    return 0 if traj.status == "ok" else 1
+
+
+def main(argv=None):
+    args = _parser().parse_args(argv)
+    try:
+        return {"scenes": cmd_scenes, "run": cmd_run}[args.command](args)
+    except PinNhError as exc:
+        if args.debug:
+            raise
+        print(f"pin-nh: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("pin-nh: interrupted", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
