@@ -1,0 +1,694 @@
+"""Speed against error: work-precision sweeps of integrators x stabilizers x step sizes.
+
+``pin-nh bench [SCENE ...] [--out DIR] [--quick]`` runs, for each scene of :data:`CASES`, every
+integrator (Euler, symplectic Euler, RK4, AB3 over several dt; scipy DOP853 and Radau over
+several tolerances) under every stabilizer (none, Baumgarte Eq. 3 with a few γ, the velocity
+correction Eq. 14/16 in the euclidean and the mass metric, and the latter with energy rescaling
+Eq. 17b), scores each run against the scene's reference and writes
+
+* ``results.json`` (schema below), ``report.md`` (tables, observed orders, what to pick),
+* per scene ``SCENE_work_precision.png`` (log error vs log CPU time, one line per
+  integrator + stabilizer; error vs dt beside it), ``SCENE_residual.png`` and
+  ``SCENE_energy.png`` (residual and energy error vs time at one step size),
+* the MuJoCo comparison on the rolling disk (:mod:`pin_nh.peers`) when mujoco is installed.
+
+Every method starts from the same *consistent* initial state: the scene's velocity projected
+onto {B v + c = 0} in the mass metric (Eq. 16). The velocity correction would do that itself at
+t = 0, ``none`` and ``baumgarte`` would not, and the error comparison would then measure the
+initial violation instead of the methods.
+
+Errors of one run, at its saved times t_k (fixed steps: every ``save_dt``; scipy: every step):
+``q_error = max_k ‖pin.difference(q_ref(t_k), q_k)‖``, ``v_error = max_k ‖v_k - v_ref(t_k)‖``,
+``max_residual = max_k ‖B v_k + c‖``, ``energy_error = max_k |H_k - (H0 + W_k)| / |H0|``
+(divided by 1 instead when H0 = 0). CPU time is ``time.process_time`` around the integration
+loop, measured inside the worker process (``cpu_time_s`` of the run's summary).
+
+Sweeps go through a :class:`concurrent.futures.Executor`: a local process pool by default, or
+a Dask cluster (``--executor dask --scheduler ADDRESS``, ``distributed.Client.get_executor``).
+
+results.json schema (``SCHEMA_VERSION``)::
+
+    {"schema": 1, "quick": bool, "created_by": "pin-nh bench", "executor": str, "workers": int,
+     "wall_time_s": float, "versions": {"pin_nh", "pinocchio", "numpy", "scipy", "mujoco"?},
+     "scenes": {SCENE: {"reference": {"kind": "closed_form" | "quadrature" | "tight_run",
+                                       "description": str},
+                        "T": float, "save_dt": float, "q0": [...], "v0": [...] (consistent),
+                        "observed_orders": [{"line", "integrator", "nominal", "observed",
+                                              "dts": [...]}],
+                        "points": [POINT, ...]}},
+     "peers": {"mujoco": {...} | {"skipped": reason}}}
+
+    POINT = {"scene", "line", "integrator", "stabilizer", "gamma", "metric", "energy",
+             "dt", "rtol", "atol", "status", "message", "steps", "rhs_evaluations",
+             "cpu_time_s", "wall_time_s", "q_error", "v_error", "max_residual",
+             "energy_error", "series": {"t", "residual", "energy_error"} (at most 201 samples)}
+"""
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import scipy.integrate
+
+from .errors import InputError, did_you_mean
+from .trajectory import _atomic_write, json_default
+
+SCHEMA_VERSION = 1
+FIXED_INTEGRATORS = ("euler", "symplectic_euler", "rk4", "ab3")
+SCIPY_INTEGRATORS = ("scipy:DOP853", "scipy:Radau")
+NOMINAL_ORDER = {"euler": 1, "symplectic_euler": 1, "rk4": 4, "ab3": 3}
+
+# (label, stabilizer, gamma, metric, energy)
+STABILIZERS_FULL = (
+    ("none", "none", 0.0, "mass", False),
+    ("baumgarte γ=1", "baumgarte", 1.0, "mass", False),
+    ("baumgarte γ=10", "baumgarte", 10.0, "mass", False),
+    ("vc euclidean", "velocity_correction", 0.0, "euclidean", False),
+    ("vc mass", "velocity_correction", 0.0, "mass", False),
+    ("vc mass + energy", "velocity_correction", 0.0, "mass", True),
+)
+STABILIZERS_QUICK = (STABILIZERS_FULL[0], ("baumgarte γ=5", "baumgarte", 5.0, "mass", False),
+                     STABILIZERS_FULL[4], STABILIZERS_FULL[5])
+
+
+# --------------------------------------------------------------------------------------------
+# references
+# --------------------------------------------------------------------------------------------
+class Reference:
+    """A reference motion: ``ref(t) -> (q, v)`` arrays (N x nq, N x nv); ``kind`` and text."""
+
+    kind = "closed_form"
+    description = ""
+
+    def __call__(self, t):  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+class FunctionReference(Reference):
+    """A function of :mod:`pin_nh.references` called as ``fn(t, **kwargs)``."""
+
+    def __init__(self, name, kwargs, kind, description):
+        self.name, self.kwargs, self.kind, self.description = name, dict(kwargs), kind, description
+
+    def __call__(self, t):
+        from . import references
+        return getattr(references, self.name)(np.asarray(t, dtype=float), **self.kwargs)
+
+
+class TightReference(Reference):
+    """A tight-tolerance run of the same equations: scipy DOP853 (rtol 1e-12, atol 1e-14) on
+    Eq. 1-2 without stabilization, in segments of ``segment`` seconds, each in the chart
+    u ↦ q_b ⊕ u at its start, the velocity projected (Eq. 16, mass metric) between segments.
+    Dense output gives q and v at any time. It checks consistency and convergence, not the
+    model: it is not independent of the code under test."""
+
+    kind = "tight_run"
+
+    def __init__(self, scene, q0, v0, T, t0=0.0, rtol=1e-12, atol=1e-14, segment=0.5):
+        from .integrators import Space
+        self.scene = scene
+        self.description = (f"tight-tolerance run (scipy DOP853, rtol {rtol:g}, atol {atol:g}, "
+                            f"segments of {segment:g} s): not independent of the code under test")
+        system = _load(scene)[1]()
+        space = Space(system.model, system.robot.is_vector_space())
+        n = system.model.nv
+        self.segments = []
+        q, v, t = np.array(q0, float), np.array(v0, float), float(t0)
+        t_end = t0 + T
+        system.select_rows(t, q)
+        while t < t_end - 1e-12:
+            t1 = min(t + segment, t_end)
+            qb = q.copy()
+
+            def f(tt, y, qb=qb):
+                qq = space.advance(qb, y[:n])
+                a, _ = system.rhs(tt, qq, y[n:])
+                return np.concatenate([space.chart_velocity(qb, qq, y[n:]), a])
+
+            sol = scipy.integrate.solve_ivp(f, (t, t1), np.concatenate([np.zeros(n), v]), method="DOP853",
+                                            rtol=rtol, atol=atol, dense_output=True)
+            if sol.status != 0:
+                raise RuntimeError(f"reference run of {scene} failed at t = {sol.t[-1]:.6g}: {sol.message}")
+            self.segments.append((t, t1, qb, sol.sol))
+            y = sol.y[:, -1]
+            q = space.advance(qb, y[:n])
+            v, _, _ = system.project(t1, q, y[n:], "mass")
+            t = t1
+        self._space = None
+
+    def __getstate__(self):
+        d = dict(self.__dict__)
+        d["_space"] = None
+        return d
+
+    def __call__(self, t):
+        from .integrators import Space
+        if self._space is None:
+            system = _load(self.scene)[1]()
+            self._space = Space(system.model, system.robot.is_vector_space())
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        starts = np.array([s[0] for s in self.segments])
+        n = self._space.model.nv
+        qs, vs = [], []
+        for ti in t:
+            i = max(0, min(len(self.segments) - 1, int(np.searchsorted(starts, ti, side="right")) - 1))
+            _, _, qb, sol = self.segments[i]
+            y = sol(ti)
+            qs.append(self._space.advance(qb, y[:n]))
+            vs.append(y[n:])
+        return np.array(qs), np.array(vs)
+
+
+def consistent_state(system, q0, v0, t0=0.0):
+    """The scene's initial state with v projected onto {B v + c = 0} (Eq. 16, mass metric)."""
+    system.select_rows(t0, q0)
+    v, _, _ = system.project(t0, q0, v0, "mass")
+    return np.array(q0, float), np.array(v, float)
+
+
+def _wheel_reference(scene, q0, v0, T):
+    from .references import rolling_wheel_consistent_velocity
+    expected = rolling_wheel_consistent_velocity(phi0=q0[2], xdot0=scene.v0[0], ydot0=scene.v0[1],
+                                                 thetadot0=scene.v0[3], phidot0=scene.v0[2])
+    if not np.allclose(expected, v0, atol=1e-12):  # the projection and the hand formula must agree
+        raise RuntimeError(f"rolling_wheel: projected v0 {v0} differs from the closed form {expected}")
+    kw = dict(x0=q0[0], y0=q0[1], phi0=q0[2], theta0=q0[3], phidot0=v0[2], thetadot0=v0[3])
+    return FunctionReference("rolling_wheel", kw, "quadrature",
+                             "reduced equations in closed form (θ, φ), x and y by adaptive quadrature "
+                             "(pin_nh.references.rolling_wheel)")
+
+
+def _named_reference(fn_name, kind, description):
+    """A reference function of :mod:`pin_nh.references`, if it exists, else a tight run.
+
+    The function is called ``fn(t, q0=..., v0=...)`` when it accepts those keywords, else
+    ``fn(t)`` (its own default initial state, which must then be the scene's)."""
+    def make(scene, q0, v0, T):
+        import inspect
+        from . import references
+        fn = getattr(references, fn_name, None)
+        if fn is None:
+            return TightReference(scene.path or scene.name, q0, v0, T)
+        params = inspect.signature(fn).parameters
+        kw = {}
+        if "q0" in params and "v0" in params:
+            kw = {"q0": [float(x) for x in q0], "v0": [float(x) for x in v0]}
+        ref = FunctionReference(fn_name, kw, kind, description)
+        qr, vr = ref(np.array([0.0]))
+        if not (np.allclose(qr[0], q0, atol=1e-9) and np.allclose(vr[0], v0, atol=1e-9)):
+            raise RuntimeError(f"{fn_name}: reference starts at q={qr[0]}, v={vr[0]}, the scene at q={q0}, "
+                               f"v={v0}")
+        return ref
+    return make
+
+
+@dataclass(frozen=True)
+class Case:
+    """A benchmarked scene: its reference, horizon and step sizes (full and quick)."""
+
+    scene: str
+    reference: object
+    T: float = 10.0
+    dts: tuple = (0.1, 0.05, 0.02, 0.01, 0.005, 0.002)
+    rtols: tuple = (1e-4, 1e-6, 1e-8, 1e-10)
+    quick_T: float = 5.0
+    quick_dts: tuple = (0.04, 0.02, 0.01)
+    quick_rtols: tuple = (1e-5, 1e-8)
+    save_dt: float = 0.1
+    max_step: float = 1.0
+    notes: str = ""
+    extra: dict = field(default_factory=dict)
+
+
+CASES = {
+    "rolling_wheel": Case("rolling_wheel", _wheel_reference),
+    "chaplygin_sleigh": Case("chaplygin_sleigh", _named_reference(
+        "chaplygin_sleigh", "quadrature", "reduced equations of the sleigh (pin_nh.references.chaplygin_sleigh)")),
+    "rolling_disk": Case("rolling_disk", _named_reference(
+        "rolling_disk", "quadrature", "reduced equations of the rolling disk (pin_nh.references.rolling_disk)"),
+        T=5.0, quick_T=2.0, dts=(0.02, 0.01, 0.005, 0.002, 0.001), quick_dts=(0.01, 0.005, 0.0025),
+        save_dt=0.02, max_step=0.5),
+}
+DEFAULT_SCENES = ("rolling_wheel", "chaplygin_sleigh", "rolling_disk")
+
+
+def case_for(name) -> Case:
+    """The benchmark case of a scene; a scene without one gets a tight-run reference."""
+    if name in CASES:
+        return CASES[name]
+    return Case(name, lambda scene, q0, v0, T: TightReference(scene.path or scene.name, q0, v0, T))
+
+
+# --------------------------------------------------------------------------------------------
+# one point of the sweep (runs in a worker)
+# --------------------------------------------------------------------------------------------
+_SCENES = {}
+
+
+def _load(name):
+    """(scene, system factory) by scene name or path, cached per process."""
+    key = str(name)
+    if key not in _SCENES:
+        from .scene import get_scene
+        scene = get_scene(key)
+        _SCENES[key] = (scene, scene.system)
+    return _SCENES[key]
+
+
+def _downsample(n, k=201):
+    return np.unique(np.linspace(0, n - 1, min(n, k)).round().astype(int))
+
+
+def score(model, traj, reference, H0=None):
+    """Global errors of a trajectory against a reference at the saved times (module doc)."""
+    qr, vr = reference(traj.t)
+    n = len(traj.t)
+    dq = np.array([np.linalg.norm(pin.difference(model, qr[k], traj.q[k])) for k in range(n)])
+    dv = np.linalg.norm(traj.v - vr, axis=1)
+    H0 = traj.energy[0] if H0 is None else H0
+    scale = abs(H0) if H0 != 0 else 1.0
+    e = traj.energy_error / scale
+    return {"q_error": float(dq.max()), "v_error": float(dv.max()),
+            "max_residual": float(traj.constraint_residual.max()), "energy_error": float(e.max()),
+            "q_error_t": dq, "energy_error_t": e}
+
+
+def run_point(point: dict) -> dict:
+    """Simulate one point of the sweep and score it (the executor's task; picklable input)."""
+    from .simulate import simulate
+    scene, make_system = _load(point["scene_path"])
+    system = make_system()
+    q0, v0 = np.array(point["q0"]), np.array(point["v0"])
+    fixed = point["rtol"] is None
+    save_every = max(1, int(round(point["save_dt"] / point["dt"]))) if fixed else 1
+    kw = {} if fixed else {"rtol": point["rtol"], "atol": point["atol"]}
+    traj = simulate(system, q0, v0, T=point["T"], dt=point["dt"], integrator=point["integrator"],
+                    stabilizer=point["stabilizer"], gamma=point["gamma"] or 5.0, metric=point["metric"],
+                    energy=point["energy"], save_every=save_every, scene=point["scene"], **kw)
+    s = traj.summary
+    out = {k: point[k] for k in ("scene", "line", "integrator", "stabilizer", "gamma", "metric", "energy",
+                                 "dt", "rtol", "atol")}
+    out.update(status=traj.status, message=traj.message, steps=s["steps"], rhs_evaluations=s["rhs_evaluations"],
+               cpu_time_s=s["cpu_time_s"], wall_time_s=s["wall_time_s"])
+    sc = score(system.model, traj, point["reference"])
+    idx = _downsample(len(traj.t))
+    out.update({k: sc[k] for k in ("q_error", "v_error", "max_residual", "energy_error")})
+    out["series"] = {"t": traj.t[idx].tolist(), "residual": traj.constraint_residual[idx].tolist(),
+                     "energy_error": sc["energy_error_t"][idx].tolist()}
+    return out
+
+
+def line_label(integrator, stab_label):
+    return f"{integrator} + {stab_label}"
+
+
+def sweep_points(name, quick=False):
+    """The points of one scene's sweep and the scene's benchmark header (reference, q0, v0)."""
+    case = case_for(name)
+    scene, make_system = _load(name)
+    system = make_system()
+    q0, v0 = consistent_state(system, scene.q0, scene.v0)
+    T = case.quick_T if quick else case.T
+    ref = case.reference(scene, q0, v0, T)
+    stabs = STABILIZERS_QUICK if quick else STABILIZERS_FULL
+    fixed = ("euler", "rk4", "ab3") if quick else FIXED_INTEGRATORS
+    scipys = ("scipy:DOP853",) if quick else SCIPY_INTEGRATORS
+    base = {"scene": scene.name, "scene_path": str(scene.path or name), "q0": q0.tolist(), "v0": v0.tolist(),
+            "T": T, "save_dt": case.save_dt, "reference": ref}
+    points = []
+    for label, stab, gamma, metric, energy in stabs:
+        common = dict(base, stabilizer=stab, gamma=gamma if stab == "baumgarte" else None, metric=metric,
+                      energy=energy)
+        for integ in fixed:
+            for dt in (case.quick_dts if quick else case.dts):
+                points.append(dict(common, line=line_label(integ, label), integrator=integ, dt=dt,
+                                   rtol=None, atol=None))
+        for integ in scipys:
+            for rtol in (case.quick_rtols if quick else case.rtols):
+                points.append(dict(common, line=line_label(integ, label), integrator=integ, dt=case.max_step,
+                                   rtol=rtol, atol=rtol * 1e-2))
+    header = {"reference": {"kind": ref.kind, "description": ref.description}, "T": T, "save_dt": case.save_dt,
+              "q0": q0.tolist(), "v0": v0.tolist(), "start": "consistent: scene v0 projected (Eq. 16, mass)"}
+    if case.notes:
+        header["notes"] = case.notes
+    return points, header
+
+
+# --------------------------------------------------------------------------------------------
+# executors
+# --------------------------------------------------------------------------------------------
+class _DaskExecutor:
+    """``distributed.Client(address).get_executor()`` with the client closed on exit."""
+
+    def __init__(self, address):
+        try:
+            import distributed
+        except ImportError as exc:
+            raise InputError("--executor dask needs the 'distributed' package: pip install 'pin_nh[bench]'") from exc
+        try:
+            self.client = distributed.Client(address, timeout=30)
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from exc
+        self.executor = self.client.get_executor()
+        self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+
+    def __enter__(self):
+        return self.executor
+
+    def __exit__(self, *exc):
+        self.client.close()
+
+
+def make_executor(kind="process", scheduler=None, workers=None):
+    """A context manager giving a :class:`concurrent.futures.Executor` and its worker count."""
+    if kind == "process":
+        if scheduler:
+            raise InputError("--scheduler is for --executor dask")
+        n = workers or min(2, os.cpu_count() or 1)
+        return concurrent.futures.ProcessPoolExecutor(max_workers=n), n
+    if kind == "dask":
+        if not scheduler:
+            raise InputError("--executor dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
+        d = _DaskExecutor(scheduler)
+        return d, d.workers
+    if kind == "serial":
+        return _Serial(), 1
+    raise InputError(f"executor {did_you_mean(kind, ['process', 'dask', 'serial'])}")
+
+
+class _Serial(concurrent.futures.Executor):
+    """Runs tasks in the calling process (debugging, profiling)."""
+
+    def submit(self, fn, *args, **kwargs):
+        f = concurrent.futures.Future()
+        try:
+            f.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller through the future
+            f.set_exception(exc)
+        return f
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def run_sweep(points, executor, progress=False):
+    """Run ``points`` through ``executor``; results in the order of ``points``."""
+    futures = [executor.submit(run_point, p) for p in points]
+    done = 0
+    results = []
+    for f in futures:
+        results.append(f.result())
+        done += 1
+        if progress:
+            print(f"\r  {done}/{len(points)} runs", end="", file=sys.stderr, flush=True)
+    if progress:
+        print(file=sys.stderr)
+    return results
+
+
+# --------------------------------------------------------------------------------------------
+# analysis
+# --------------------------------------------------------------------------------------------
+def lines_of(points):
+    """Points grouped by line label, in first-seen order."""
+    out = {}
+    for p in points:
+        out.setdefault(p["line"], []).append(p)
+    return out
+
+
+def observed_orders(points, floor=1e-10):
+    """Slope of log q_error vs log dt of each fixed-step line over its finest three step sizes
+    (runs that finished, errors above ``floor`` where round-off takes over)."""
+    rows = []
+    for line, pts in lines_of(points).items():
+        integ = pts[0]["integrator"]
+        if integ not in NOMINAL_ORDER:
+            continue
+        ok = sorted((p for p in pts if p["status"] == "ok" and floor < p["q_error"] < 1.0), key=lambda p: p["dt"])
+        use = ok[:3]
+        obs = None
+        if len(use) >= 2:
+            x = np.log([p["dt"] for p in use])
+            y = np.log([p["q_error"] for p in use])
+            obs = float(np.polyfit(x, y, 1)[0])
+        rows.append({"line": line, "integrator": integ, "nominal": NOMINAL_ORDER[integ], "observed": obs,
+                     "dts": [p["dt"] for p in use]})
+    return rows
+
+
+def cheapest(points, target, key="q_error"):
+    """The finished run of least CPU time whose error is at most ``target`` (or None)."""
+    ok = [p for p in points if p["status"] == "ok" and p[key] <= target]
+    return min(ok, key=lambda p: p["cpu_time_s"]) if ok else None
+
+
+# --------------------------------------------------------------------------------------------
+# output
+# --------------------------------------------------------------------------------------------
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _style(i):
+    colors = ["C0", "C1", "C2", "C3", "C4", "C5", "C6", "C7", "C8", "C9"]
+    marks = "os^vDP*Xhd"
+    return colors[i % 10], marks[(i // 10) % 10]
+
+
+def plot_scene(name, points, out, peer=None):
+    """Work-precision (q error vs CPU time; q error vs dt), residual and energy plots."""
+    plt = _plt()
+    out = Path(out)
+    paths = []
+    lines = lines_of(points)
+    fig, axes = plt.subplots(1, 2, figsize=(14, 6.5))
+    for i, (line, pts) in enumerate(lines.items()):
+        ok = [p for p in pts if p["status"] == "ok" and p["q_error"] > 0]
+        if not ok:
+            continue
+        c, m = _style(i)
+        ls = "--" if pts[0]["integrator"].startswith("scipy") else "-"
+        axes[0].loglog([p["cpu_time_s"] for p in ok], [p["q_error"] for p in ok], ls, color=c, marker=m, ms=4,
+                       lw=1, label=line)
+        if pts[0]["rtol"] is None:
+            axes[1].loglog([p["dt"] for p in ok], [p["q_error"] for p in ok], ls, color=c, marker=m, ms=4, lw=1)
+    if peer and peer.get("points"):
+        pp = [p for p in peer["points"] if p["status"] == "ok"]
+        axes[0].loglog([p["cpu_time_s"] for p in pp], [p["pose_error"] for p in pp], "k:", marker="x", lw=1.5,
+                       label="MuJoCo (pose error of the disk)")
+        axes[1].loglog([p["dt"] for p in pp], [p["pose_error"] for p in pp], "k:", marker="x", lw=1.5)
+    axes[0].set_xlabel("CPU time of the integration loop [s]")
+    axes[0].set_ylabel("max_k ‖q(t_k) ⊖ q_ref(t_k)‖")
+    axes[0].set_title(f"{name}: work-precision")
+    axes[1].set_xlabel("dt [s]")
+    axes[1].set_title("error vs step size (fixed-step methods)")
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=6, ncol=2, loc="best")
+    fig.tight_layout()
+    paths.append(out / f"{name}_work_precision.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+
+    rep = _representative(points)
+    for key, ylabel, fname in (("residual", "‖B v + c‖₂", "residual"),
+                               ("energy_error", "|H - (H0 + W)| / |H0|", "energy")):
+        fig, ax = plt.subplots(figsize=(9, 5))
+        for i, p in enumerate(rep):
+            c, m = _style(i)
+            y = np.maximum(np.asarray(p["series"][key]), 1e-17)
+            ls = "--" if p["integrator"].startswith("scipy") else "-"
+            step = f"dt={p['dt']:g}" if p["rtol"] is None else f"rtol={p['rtol']:g}"
+            ax.semilogy(p["series"]["t"], y, ls, color=c, lw=1, label=f"{p['line']} ({step})")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(ylabel)
+        ax.set_title(f"{name}: {ylabel} over time")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=6, ncol=2)
+        fig.tight_layout()
+        paths.append(out / f"{name}_{fname}.png")
+        fig.savefig(paths[-1], dpi=100)
+        plt.close(fig)
+    return paths
+
+
+def _representative(points):
+    """One finished run per line: the fixed step nearest 0.01 s, scipy's middle tolerance."""
+    rep = []
+    for line, pts in lines_of(points).items():
+        ok = [p for p in pts if p["status"] == "ok"] or pts
+        if ok[0]["rtol"] is None:
+            rep.append(min(ok, key=lambda p: abs(math.log(p["dt"] / 0.01))))
+        else:
+            rep.append(sorted(ok, key=lambda p: p["rtol"])[len(ok) // 2])
+    return rep
+
+
+def _fmt(x):
+    if x is None:
+        return "—"
+    if isinstance(x, str):
+        return x
+    return f"{x:.2e}"
+
+
+def markdown(results) -> str:
+    """The Markdown report of a results dictionary."""
+    out = ["# pin_nh work-precision report", ""]
+    out.append(f"Generated by `pin-nh bench{' --quick' if results['quick'] else ''}` with "
+               f"{results['workers']} {results['executor']} worker(s) in {results['wall_time_s']:.0f} s. "
+               "CPU times are `time.process_time` of the integration loop inside the worker; the "
+               "machine is shared, so compare ratios within this run. Every method starts from the "
+               "consistent initial state (the scene's v0 projected onto B v + c = 0, Eq. 16).")
+    out.append("")
+    for name, sc in results["scenes"].items():
+        pts = sc["points"]
+        out += [f"## {name}", "", f"Reference: **{sc['reference']['kind']}** — {sc['reference']['description']}. "
+                f"T = {sc['T']:g} s; errors are maxima over the saved times.", "",
+                f"![work-precision]({name}_work_precision.png)", "",
+                f"![residual]({name}_residual.png) ![energy]({name}_energy.png)", ""]
+        out += ["### What to pick", "", "| q error at most | cheapest run | CPU [s] | q error | residual | energy error |",
+                "|---|---|---|---|---|---|"]
+        for target in (1e-2, 1e-4, 1e-6, 1e-8, 1e-10):
+            p = cheapest(pts, target)
+            if p is None:
+                out.append(f"| {target:.0e} | not reached | | | | |")
+            else:
+                step = f"dt={p['dt']:g}" if p["rtol"] is None else f"rtol={p['rtol']:g}"
+                out.append(f"| {target:.0e} | {p['line']} ({step}) | {p['cpu_time_s']:.3f} | {_fmt(p['q_error'])} | "
+                           f"{_fmt(p['max_residual'])} | {_fmt(p['energy_error'])} |")
+        out += ["", "### Observed orders (slope of log q error vs log dt, finest three finished step sizes)", "",
+                "| line | nominal | observed | dts |", "|---|---|---|---|"]
+        for r in sc["observed_orders"]:
+            obs = "—" if r["observed"] is None else f"{r['observed']:.2f}"
+            out.append(f"| {r['line']} | {r['nominal']} | {obs} | {', '.join(f'{d:g}' for d in r['dts'])} |")
+        out += ["", "### All runs", "",
+                "| line | dt / rtol | status | steps | rhs | CPU [s] | q error | v error | residual | energy error |",
+                "|---|---|---|---|---|---|---|---|---|---|"]
+        for p in pts:
+            step = f"{p['dt']:g}" if p["rtol"] is None else f"rtol {p['rtol']:g}"
+            out.append(f"| {p['line']} | {step} | {p['status']} | {p['steps']} | {p['rhs_evaluations']} | "
+                       f"{p['cpu_time_s']:.3f} | {_fmt(p['q_error'])} | {_fmt(p['v_error'])} | "
+                       f"{_fmt(p['max_residual'])} | {_fmt(p['energy_error'])} |")
+        out.append("")
+    peers = results.get("peers", {})
+    if peers:
+        from .peers import markdown_section
+        out += markdown_section(peers, results)
+    return "\n".join(out) + "\n"
+
+
+def _versions():
+    import importlib.metadata as md
+    v = {"pinocchio": pin.__version__, "numpy": np.__version__, "scipy": scipy.__version__}
+    for name in ("pin_nh", "mujoco"):
+        try:
+            v[name] = md.version(name)
+        except md.PackageNotFoundError:
+            pass
+    return v
+
+
+def bench(scenes=DEFAULT_SCENES, out="bench", quick=False, executor="process", scheduler=None, workers=None,
+          peers=True, plots=True, progress=False):
+    """Run the benchmark of ``scenes`` and write results.json, report.md and the plots into ``out``.
+
+    Scenes without a built-in scene file are skipped with a note (``skipped`` in the result).
+    Returns the results dictionary."""
+    from .scene import builtin_scenes
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    available = builtin_scenes()
+    wall0 = time.perf_counter()
+    results = {"schema": SCHEMA_VERSION, "created_by": "pin-nh bench", "quick": bool(quick), "scenes": {},
+               "skipped": {}, "versions": _versions()}
+    all_points, headers = [], {}
+    for name in scenes:
+        if name not in available and not (str(name).endswith(".toml") and Path(name).is_file()):
+            if name in DEFAULT_SCENES:
+                results["skipped"][name] = "no built-in scene of that name in this installation"
+                continue
+            raise InputError(f"scene {did_you_mean(name, available)} (or a path to a .toml scene file)")
+        pts, header = sweep_points(name, quick=quick)
+        headers[name] = header
+        all_points += pts
+    ex, nworkers = make_executor(executor, scheduler, workers)
+    results["executor"], results["workers"] = executor, nworkers
+    with ex as pool:
+        res = run_sweep(all_points, pool, progress=progress)
+    for name, header in headers.items():
+        pts = [r for r in res if r["scene"] == _load(name)[0].name]
+        results["scenes"][_load(name)[0].name] = dict(header, observed_orders=observed_orders(pts), points=pts)
+    if peers:
+        from .peers import mujoco_disk_comparison
+        results["peers"] = {"mujoco": mujoco_disk_comparison(results, quick=quick)}
+    results["wall_time_s"] = time.perf_counter() - wall0
+    write(results, out, plots=plots)
+    return results
+
+
+def write(results, out, plots=True):
+    out = Path(out)
+    text = json.dumps(results, indent=1, default=json_default, allow_nan=True)
+    _atomic_write(out / "results.json", (text + "\n").encode())
+    if plots:
+        peer = results.get("peers", {}).get("mujoco", {})
+        for name, sc in results["scenes"].items():
+            plot_scene(name, sc["points"], out, peer=peer if peer.get("scene") == name else None)
+    _atomic_write(out / "report.md", markdown(results).encode())
+
+
+# --------------------------------------------------------------------------------------------
+# command line
+# --------------------------------------------------------------------------------------------
+def add_parser(sub):
+    """Add the ``bench`` subcommand to the ``pin-nh`` parser's subparsers."""
+    b = sub.add_parser("bench", help="work-precision sweep: integrators x stabilizers x dt, MuJoCo beside")
+    b.add_argument("scenes", nargs="*", default=list(DEFAULT_SCENES),
+                   help=f"scenes to sweep (default: {' '.join(DEFAULT_SCENES)})")
+    b.add_argument("--out", default="bench", help="output folder (default ./bench)")
+    b.add_argument("--quick", action="store_true", help="a small sweep (under 2 minutes)")
+    b.add_argument("--executor", default="process", choices=("process", "dask", "serial"),
+                   help="where the runs go: a local process pool (default), a Dask cluster, or this process")
+    b.add_argument("--scheduler", help="Dask scheduler address for --executor dask (tcp://host:8786)")
+    b.add_argument("--workers", type=int, help="local process-pool size (default: 2 or the core count)")
+    b.add_argument("--no-peers", action="store_true", help="skip the MuJoCo comparison")
+    b.add_argument("--quiet", action="store_true")
+    b.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks on errors")
+    return b
+
+
+def cmd_bench(args):
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be >= 1, got {args.workers}")
+    res = bench(args.scenes, out=args.out, quick=args.quick, executor=args.executor, scheduler=args.scheduler,
+                workers=args.workers, peers=not args.no_peers, progress=not args.quiet)
+    if not args.quiet:
+        for name, sc in res["scenes"].items():
+            best = {t: cheapest(sc["points"], t) for t in (1e-4, 1e-8)}
+            msg = "; ".join(f"q error <= {t:.0e}: " + (f"{p['line']} {p['cpu_time_s']:.3f} s" if p else "not reached")
+                            for t, p in best.items())
+            print(f"{name}: {len(sc['points'])} runs ({sc['reference']['kind']} reference); {msg}")
+        for name, why in res["skipped"].items():
+            print(f"{name}: skipped ({why})")
+        m = res.get("peers", {}).get("mujoco")
+        if m is not None:
+            print("mujoco: " + (m["skipped"] if "skipped" in m else f"{len(m['points'])} runs on {m['scene']}"))
+        print(f"wrote {Path(args.out) / 'results.json'}, report.md and plots in {res['wall_time_s']:.1f} s")
+    return 0
