@@ -1,0 +1,256 @@
+"""Bad input: a specific exception from the Python API, a one-line message and exit code 2 from
+the CLI (no traceback unless --debug), and the message names what is wrong and what is valid."""
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pin_nh.cli import main
+from pin_nh.constraints import RollingContact, SkateContact
+from pin_nh.dynamics import ConstrainedSystem
+from pin_nh.errors import InputError, ModelError, SceneError
+from pin_nh.expressions import compile_expression
+from pin_nh.integrators import make_integrator
+from pin_nh.model import Robot, robots_dir
+from pin_nh.scene import get_scene, load_scene
+from pin_nh.simulate import simulate
+from pin_nh.stabilizers import make_stabilizer
+
+WHEEL_TOML = robots_dir() / "rolling_wheel" / "rolling_wheel.toml"
+
+# (case, text replaced in the wheel's scene file, replacement, words the message must contain)
+SCENE_EDITS = [
+    ("nan in v0", "theta = -1.0 }", "theta = nan }", ["v.theta", "finite", "nan"]),
+    ("inf in v0", "theta = -1.0 }", "theta = inf }", ["v.theta", "finite", "inf"]),
+    ("nan in q0", "phi = -1.0,", "phi = nan,", ["q.phi", "finite"]),
+    ("wrong size", "v = { x = 0.0,", "v = { x = [0.0, 1.0],", ["v.x", "1", "2"]),
+    ("root without root joint", "[initial]", "[initial]\nroot = [0.0, 0.0, 0.0]", ["root", "none"]),
+    ("unknown joint in q", "q = { x = 0.0", "q = { xx = 0.0", ["q.xx", "'xx'", "phi, theta, x, y"]),
+    ("unknown joint in v", "v = { x = 0.0", "v = { xx = 0.0", ["v.xx", "'xx'", "phi, theta, x, y"]),
+    ("unknown contact joint", 'joint = "theta"', 'joint = "wheel"', ["'wheel'", "phi, theta, x, y"]),
+    ("unknown skate frame", 'type = "rolling"\njoint = "theta"\nradius = 1.0', 'type = "skate"\nframe = "blade"',
+     ["'blade'", "wheel"]),
+    ("unknown integrator", 'method = "ab3"', 'method = "ab4"', ["'ab4'", "ab3", "rk4", "scipy:DOP853"]),
+    ("unknown stabilizer", 'method = "velocity_correction"', 'method = "projection"',
+     ["'projection'", "baumgarte", "velocity_correction"]),
+    ("unknown metric", 'metric = "mass"', 'metric = "l2"', ["'l2'", "euclidean", "mass"]),
+    ("radius 0", "radius = 1.0", "radius = 0.0", ["radius", "> 0"]),
+    ("radius < 0", "radius = 1.0", "radius = -1.0", ["radius", "> 0"]),
+    ("dt <= 0", "dt = 0.01", "dt = -0.01", ["dt", "> 0"]),
+    ("T <= 0", "T = 20.0", "T = 0.0", ["T", "> 0"]),
+    ("misspelled key", "dt = 0.01", "dtt = 0.01", ["'dtt'", "[integrator]", "dt", "save_every"]),
+    ("misspelled contact key", "radius = 1.0", "radius = 1.0\nradious = 1.0", ["'radious'", "radius"]),
+    ("misspelled table", "[stabilizer]", "[stabiliser]", ["'stabiliser'", "stabilizer"]),
+    ("missing URDF", 'builtin = "rolling_wheel"', 'urdf = "missing.urdf"', ["not found", "missing.urdf"]),
+    ("unknown builtin", 'builtin = "rolling_wheel"', 'builtin = "rolling_whel"', ["'rolling_whel'", "rolling_wheel"]),
+    ("__import__", '"2*cos(t)"', '"__import__(\'os\').system(\'ls\')"', ["torque.theta", "not allowed", "allowed: sin"]),
+    ("attribute access", '"2*cos(t)"', '"t.real"', ["Attribute", "not allowed"]),
+    ("dunder escape", '"2*cos(t)"', '"().__class__.__bases__"', ["not allowed"]),
+    ("lambda", '"2*cos(t)"', '"(lambda: 0)()"', ["not allowed"]),
+    ("huge literal exponent", '"2*cos(t)"', '"2**1000"', ["exponent", "64"]),
+    ("huge nested exponent", '"2*cos(t)"', '"9**9**9"', ["exponent", "64"]),
+    ("overflow", '"2*cos(t)"', '"exp(1000)"', ["exp(1000)", "t = 0"]),
+    ("infinite value", '"2*cos(t)"', '"1e308*10"', ["not finite"]),
+    ("unknown name", '"2*cos(t)"', '"2*cos(tt)"', ["'tt'", "allowed"]),
+    ("invalid TOML", "dt = 0.01", "dt = = 0.01", ["invalid TOML", "line"]),
+]
+
+
+@pytest.fixture(scope="module")
+def bad_scenes(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("bad_scenes")
+    base = WHEEL_TOML.read_text()
+    paths = {}
+    for i, (case, old, new, _) in enumerate(SCENE_EDITS):
+        assert old in base, f"{case}: the wheel's scene no longer contains {old!r}"
+        paths[case] = folder / f"case{i}.toml"
+        paths[case].write_text(base.replace(old, new, 1))
+    return paths
+
+
+def run_cli(capsys, *argv, out=None):
+    """Run ``pin-nh run`` in-process; return (exit code, stderr)."""
+    args = ["run", *argv, "--quiet"]
+    if out is not None:
+        args += ["--out", str(out)]
+    try:
+        rc = main(args)
+    except SystemExit as exc:   # argparse errors
+        rc = exc.code
+    return rc, capsys.readouterr().err
+
+
+@pytest.mark.parametrize("case,old,new,words", SCENE_EDITS, ids=[c[0] for c in SCENE_EDITS])
+def test_bad_scene_gives_scene_error_and_one_line(case, old, new, words, bad_scenes, capsys, tmp_path):
+    with pytest.raises(SceneError) as info:
+        load_scene(bad_scenes[case])
+    msg = str(info.value)
+    for w in words:
+        assert w in msg, f"{case}: {w!r} not in {msg!r}"
+    rc, err = run_cli(capsys, str(bad_scenes[case]), out=tmp_path / "out")
+    assert rc == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("pin-nh: error:"), err
+    assert "Traceback" not in err
+    assert not (tmp_path / "out").exists()   # nothing half-written
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["--dt", "0"], ["dt", "positive"]),
+    (["--dt", "-0.1"], ["dt", "positive"]),
+    (["--dt", "nan"], ["dt", "nan"]),
+    (["--dt", "30"], ["dt = 30", "T = 20", "dt <= T"]),
+    (["--T", "0"], ["T", "positive"]),
+    (["--T", "-1"], ["T", "positive"]),
+    (["--T", "inf"], ["T", "inf"]),
+    (["--save-every", "0"], ["save_every", ">= 1"]),
+    (["--stabilizer", "baumgarte", "--gamma", "-1"], ["gamma", ">= 0"]),
+    (["--stabilizer", "baumgarte", "--energy"], ["velocity_correction"]),
+], ids=lambda a: " ".join(a) if isinstance(a, list) and a and a[0].startswith("--") else None)
+def test_bad_run_options(argv, words, capsys, tmp_path):
+    rc, err = run_cli(capsys, "rolling_wheel", *argv, out=tmp_path / "out")
+    assert rc == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("pin-nh: error:"), err
+    for w in words:
+        assert w in err, f"{w!r} not in {err!r}"
+    assert not (tmp_path / "out").exists()
+
+
+def test_unknown_scene_lists_the_builtin_scenes(capsys):
+    rc, err = run_cli(capsys, "rolling_whel")
+    assert rc == 2 and "'rolling_whel'" in err and "rolling_wheel" in err
+    assert len(err.strip().splitlines()) == 1
+    with pytest.raises(SceneError, match="rolling_wheel"):
+        get_scene("rolling_whel")
+    with pytest.raises(SceneError, match="not found"):
+        get_scene("/nonexistent/folder/scene.toml")
+
+
+@pytest.mark.parametrize("option,bad,valid", [
+    ("--integrator", "ab4", ["ab3", "rk4", "scipy:RK45"]),
+    ("--stabilizer", "baumgarten", ["baumgarte", "none", "velocity_correction"]),
+    ("--metric", "l2", ["mass", "euclidean"]),
+])
+def test_argparse_choices_list_the_valid_names(option, bad, valid, capsys):
+    rc, err = run_cli(capsys, "rolling_wheel", option, bad)
+    assert rc == 2
+    last = err.strip().splitlines()[-1]
+    assert f"invalid choice: '{bad}'" in last
+    for v in valid:
+        assert v in last
+
+
+def _wheel():
+    return Robot("builtin:rolling_wheel")
+
+
+def test_api_exception_types():
+    robot = _wheel()
+    system = ConstrainedSystem(robot, [RollingContact(robot, "theta", 1.0)])
+    q0, v0 = np.zeros(4), np.zeros(4)
+    for q, v, what in [([0, 0, np.nan, 0], v0, "q0"), (q0, [0, np.inf, 0, 0], "v0"),
+                       (np.zeros(3), v0, "q0"), (q0, np.zeros(5), "v0"), (q0, "fast", "v0")]:
+        with pytest.raises(InputError, match=what):
+            simulate(system, q, v, T=1.0, dt=0.1)
+    for kw, what in [({"T": 0.0}, "T"), ({"T": -1.0}, "T"), ({"dt": 0.0}, "dt"), ({"dt": -1.0}, "dt"),
+                     ({"dt": math.nan}, "dt"), ({"dt": 2.0}, "dt <= T"), ({"save_every": 0}, "save_every"),
+                     ({"save_every": 1.5}, "save_every"), ({"integrator": "ab4"}, "ab3"),
+                     ({"integrator": "scipy:Euler"}, "DOP853"), ({"stabilizer": "x"}, "baumgarte"),
+                     ({"metric": "l2"}, "euclidean"), ({"stabilizer": "baumgarte", "gamma": math.inf}, "gamma")]:
+        args = {"T": 1.0, "dt": 0.1, **kw}
+        with pytest.raises(InputError, match=what):
+            simulate(system, q0, v0, **args)
+    with pytest.raises(InputError, match="rk4"):
+        make_integrator("RK4")
+    with pytest.raises(InputError, match="velocity_correction"):
+        make_stabilizer("velocity-correction", make_integrator("rk4"))
+
+
+@pytest.mark.parametrize("radius", [0.0, -0.5, math.nan, math.inf, "1"])
+def test_api_bad_radius(radius):
+    robot = _wheel()
+    with pytest.raises(ModelError, match="radius"):
+        RollingContact(robot, "theta", radius)
+
+
+def test_api_unknown_names_list_valid_ones():
+    robot = _wheel()
+    with pytest.raises(ModelError, match="phi, theta, x, y"):
+        RollingContact(robot, "wheel_joint", 1.0)
+    with pytest.raises(ModelError, match="wheel"):
+        SkateContact(robot, "blade")
+    with pytest.raises(ModelError, match="non-zero 3-vector"):
+        SkateContact(robot, "wheel", direction=(0.0, 0.0, 0.0))
+    with pytest.raises(ModelError, match="freeflyer"):
+        Robot("builtin:rolling_wheel", root_joint="floating")
+    with pytest.raises(ModelError, match="not found"):
+        Robot("builtin:no_such_robot")
+    with pytest.raises(ModelError, match="phi, theta, x, y"):
+        Robot("builtin:rolling_wheel", lock_joints=["psi"])
+
+
+MESH_URDF = """<?xml version="1.0"?>
+<robot name="meshy">
+  <link name="base">
+    <inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>
+    <visual><geometry><mesh filename="package://no_such_package/meshes/base.stl"/></geometry></visual>
+  </link>
+  <link name="wheel">
+    <inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>
+    <visual><geometry><mesh filename="meshes/missing_wheel.stl"/></geometry></visual>
+  </link>
+  <joint name="wheel_joint" type="continuous">
+    <parent link="base"/><child link="wheel"/><axis xyz="0 1 0"/>
+  </joint>
+</robot>
+"""
+
+
+def test_missing_mesh_is_a_model_error(tmp_path):
+    urdf = tmp_path / "meshy.urdf"
+    urdf.write_text(MESH_URDF)
+    robot = Robot(urdf)           # loading dynamics does not need the meshes
+    assert robot.nv == 1
+    with pytest.raises(ModelError) as info:
+        robot.geometry_model("visual")
+    assert "meshy.urdf" in str(info.value)
+    with pytest.raises(ModelError, match="collision, visual"):
+        robot.geometry_model("colision")
+
+
+@pytest.mark.parametrize("src", ["__import__('os')", "open('/etc/passwd')", "t.__class__", "[t]", "t if t else 1",
+                                 "2**65", "(t+2)**(t+100)", "sin(t, 1)", "sin(x=t)", "exp(800)", "1/0", "t @ t",
+                                 "x" * 600])
+def test_expressions_escape_attempts(src):
+    with pytest.raises(InputError):
+        compile_expression(src)
+
+
+def test_expression_failing_late_stops_the_run_as_diverged(tmp_path):
+    """An input that overflows after the start is a runtime failure: the computed part is kept."""
+    text = WHEEL_TOML.read_text().replace('"2*cos(t)"', '"exp(200*t)"')
+    path = tmp_path / "late.toml"
+    path.write_text(text)
+    traj = load_scene(path).run(T=10.0, dt=0.01)
+    assert traj.status == "diverged"
+    assert len(traj) > 1 and np.all(np.isfinite(traj.q)) and np.all(np.isfinite(traj.v))
+    traj.save(tmp_path / "out")
+
+
+def _cli_subprocess(*argv, cwd):
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    return subprocess.run([sys.executable, "-m", "pin_nh", *argv], capture_output=True, text=True, cwd=cwd,
+                          env=env, timeout=120)
+
+
+def test_cli_process_exit_code_and_debug_traceback(tmp_path):
+    p = _cli_subprocess("run", "rolling_wheel", "--T", "-1", "--quiet", cwd=tmp_path)
+    assert p.returncode == 2
+    assert p.stderr.strip() == "pin-nh: error: T must be a positive finite number, got -1.0"
+    p = _cli_subprocess("--debug", "run", "rolling_wheel", "--T", "-1", "--quiet", cwd=tmp_path)
+    assert p.returncode != 0 and "Traceback" in p.stderr and "InputError" in p.stderr
