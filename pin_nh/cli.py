@@ -37,6 +37,11 @@ def _parser():
     r.add_argument("--save-every", type=int, help="keep every K-th step")
     r.add_argument("--out", default="out", help="output folder (default ./out)")
     r.add_argument("--plot", action="store_true", help="also write residual/energy/path PNGs")
+    r.add_argument("--html", metavar="FILE", help="also write a self-contained HTML playback of the run "
+                   "(meshcat viewer, no server needed to write or open it)")
+    r.add_argument("--fps", type=float, default=30.0, help="frames per second of the --html playback (default 30)")
+    r.add_argument("--html-geometry", choices=("visual", "collision"), default="visual",
+                   help="robot geometry shown in the --html playback (collision: smaller files)")
     r.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks on errors")
     return p
@@ -66,6 +71,9 @@ def cmd_run(args):
                 stabilizer=args.stabilizer, gamma=args.gamma, metric=args.metric, energy=args.energy,
                 save_every=args.save_every)
     system = scene.system()
+    if args.html:
+        from .playback import check_options
+        check_options(fps=args.fps, geometry=args.html_geometry)
     st = dict(scene.settings)
     st.update({k: v for k, v in over.items() if v is not None})
     from .simulate import simulate
@@ -82,6 +90,12 @@ def cmd_run(args):
     if args.plot:
         from .plots import plot_run
         plot_run(traj, system, out, title=scene.name)
+    if args.html:
+        from .playback import write_playback
+        report = write_playback(args.html, system, traj, fps=args.fps, geometry=args.html_geometry,
+                                title=scene.name)
+        if not args.quiet:
+            print(report.line())
     if not args.quiet:
         s = traj.summary
         print(f"{scene.name}: {s['integrator']} dt={s['dt']:g} T={s['T']:g} {s['stabilizer']} "
