@@ -266,13 +266,18 @@ class PlaybackReport:
                 f"{self.write_time_s:.2f} s)")
 
 
-def _check_inputs(model, traj, fps, geometry, speed):
+def check_options(fps=30, geometry="visual", speed=1.0):
+    """Raise :class:`InputError` unless the playback options are valid (before a long run)."""
     if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not math.isfinite(fps) or fps <= 0:
         raise InputError(f"fps must be a positive number of frames per second, got {fps!r}")
     if geometry not in GEOMETRY_KINDS:
         raise InputError(f"geometry must be one of {', '.join(GEOMETRY_KINDS)}, got {geometry!r}")
     if isinstance(speed, bool) or not isinstance(speed, (int, float)) or not math.isfinite(speed) or speed <= 0:
         raise InputError(f"speed must be a positive playback-speed factor (1 = real time), got {speed!r}")
+
+
+def _check_inputs(model, traj, fps, geometry, speed):
+    check_options(fps, geometry, speed)
     q = np.asarray(traj.q, dtype=float)
     t = np.asarray(traj.t, dtype=float)
     if q.ndim != 2 or q.shape[1] != model.nq:
@@ -435,6 +440,9 @@ def write_playback(path, robot_or_system, traj, **kw) -> PlaybackReport:
     page, info = playback_html(robot_or_system, traj, **kw)
     path = Path(path)
     _atomic_write(path, page)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)  # a page to share: the usual file mode, not mkstemp's 0600
     return PlaybackReport(path=path, size_bytes=len(page), write_time_s=time.perf_counter() - t0, **info)
 
 
