@@ -99,7 +99,7 @@ def wheel_radius_from_urdf(urdf_path, robot, joint):
     """Radius of the collision cylinder of the wheel link (child of ``joint``) in the URDF."""
     root = ET.parse(urdf_path).getroot()
     child = None
-    for j in root.iter("joint"):
+    for j in root.findall("joint"):   # top-level joints only (<transmission> also has <joint>)
         if j.get("name") == joint:
             c = j.find("child")
             child = c.get("link") if c is not None else None
@@ -153,7 +153,10 @@ class Scene:
 
 def _joint_config(robot, name, value, where):
     """q entries for a joint given as angle/position (continuous joints: an angle)."""
-    j = robot.model.joints[robot.joint_id(name)]
+    try:
+        j = robot.model.joints[robot.joint_id(name)]
+    except ModelError as exc:
+        raise SceneError(f"{where}: {exc}") from exc
     vals = _numbers(value, where)
     if j.nq == 2 and j.nv == 1 and len(vals) == 1:   # unbounded revolute: cos, sin
         return j, [math.cos(vals[0]), math.sin(vals[0])]
@@ -175,7 +178,7 @@ def _root_config(kind, value, where):
 
 def _robot_joint_names(urdf_path):
     root = ET.parse(urdf_path).getroot()
-    return [j.get("name") for j in root.iter("joint") if j.get("type") != "fixed"]
+    return [j.get("name") for j in root.findall("joint") if j.get("type") != "fixed"]
 
 
 def load_scene(source, name=None) -> Scene:
@@ -255,7 +258,10 @@ def load_scene(source, name=None) -> Scene:
         q0[j.idx_q:j.idx_q + j.nq] = vals
     for jn, val in vinit.items():
         key = ROOT_JOINT_NAME if jn == "root" else jn
-        j = model.joints[robot.joint_id(key)]
+        try:
+            j = model.joints[robot.joint_id(key)]
+        except ModelError as exc:
+            raise SceneError(f"[initial] v.{jn}: {exc}") from exc
         v0[j.idx_v:j.idx_v + j.nv] = _numbers(val, f"[initial] v.{jn}", j.nv)
 
     constraints = []
