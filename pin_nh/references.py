@@ -11,6 +11,8 @@ import math
 import numpy as np
 import scipy.integrate
 
+from .errors import InputError
+
 
 def rolling_wheel_consistent_velocity(phi0=-1.0, xdot0=0.0, ydot0=0.0, thetadot0=-1.0, phidot0=0.0):
     """The paper's initial velocity made consistent by the minimum-norm projection (M = I).
@@ -54,3 +56,164 @@ def rolling_wheel(t, x0=0.0, y0=0.0, phi0=-1.0, theta0=0.0, phidot0=0.0, thetado
     q = np.stack([x, y, phi, theta], axis=-1)
     v = np.stack([np.cos(phi) * thetadot, np.sin(phi) * thetadot, phidot, thetadot], axis=-1)
     return q, v
+
+
+# --- Chaplygin sleigh ----------------------------------------------------------------------
+
+def chaplygin_sleigh_velocity(t, mass, inertia, a, v0, omega0, theta0=0.0):
+    """Closed-form motion of the Chaplygin sleigh: blade speed v, turning rate ω, heading θ.
+
+    A planar body of mass m and moment of inertia I about its centre of mass (CoM) slides on a
+    knife edge at the blade point P that cannot move sideways; the CoM lies at distance a
+    ahead of P on the blade line. With v the forward speed of P along the blade and ω the
+    turning rate, the CoM velocity is v e_b + a ω e_n (e_b blade, e_n its left normal), so
+    T = ½ m v² + ½ J ω², J = I + m a² (the moment of inertia about P). The skate force acts
+    along e_n at P; Newton along e_b and the moment about P give
+
+        m (v̇ - a ω²) = 0,     J ω̇ + m a v ω = 0,
+
+    i.e. v̇ = a ω², ω̇ = -(m a / J) v ω, with the energy E = ½ m v² + ½ J ω² conserved. With
+    V = √(2E/m), k = m a V / J and W = V √(m/J) the solution is
+
+        v = V tanh(k (t - t0)),   ω = ±W sech(k (t - t0)),   t0 = -atanh(v0 / V) / k,
+
+    the sign of ω being that of ω0, and the heading θ = θ0 ± (W/k) [gd(k (t - t0)) - gd(-k t0)]
+    with the Gudermannian gd(x) = atan(sinh x). Degenerate cases: ω0 = 0 (straight line,
+    v = v0) and a = 0 (uniform circle, v = v0, ω = ω0).
+    Returns arrays (v, ω, θ) of the shape of ``t``.
+    """
+    for name, val in (("mass", mass), ("inertia", inertia)):
+        if not (math.isfinite(val) and val > 0):
+            raise InputError(f"chaplygin_sleigh: {name} must be a positive number, got {val!r}")
+    t = np.asarray(t, dtype=float)
+    if omega0 == 0.0 or a == 0.0:
+        v = np.full_like(t, float(v0))
+        w = np.full_like(t, float(omega0))
+        return v, w, theta0 + omega0 * t
+    J = inertia + mass * a * a
+    E = 0.5 * mass * v0 * v0 + 0.5 * J * omega0 * omega0
+    V = math.sqrt(2.0 * E / mass)
+    k = mass * a * V / J
+    W = math.copysign(V * math.sqrt(mass / J), omega0)
+    t0 = -math.atanh(v0 / V) / k
+    tau = k * (t - t0)
+    v = V * np.tanh(tau)
+    w = W / np.cosh(tau)
+    theta = theta0 + (W / k) * (np.arctan(np.sinh(tau)) - math.atan(math.sinh(-k * t0)))
+    return v, w, theta
+
+
+def chaplygin_sleigh(t, mass, inertia, a, v0, omega0, root_offset=0.0, x0=0.0, y0=0.0, theta0=0.0):
+    """The sleigh's motion in Pinocchio's coordinates of a planar root joint.
+
+    The root frame lies ``root_offset`` ahead of the blade point on the blade line, with its x
+    axis along the blade; (x0, y0, θ0) is its initial placement. Pinocchio's planar q is
+    [x, y, cos θ, sin θ] and v the root twist in the body frame at the root:
+    v = [v, root_offset · ω, ω] (forward speed is the same all along the blade line, the
+    sideways speed at the root comes from the turning alone). The blade point moves with
+    ṗ = v (cos θ, sin θ); its position is integrated by adaptive quadrature
+    (scipy.integrate.quad, rtol 1e-13) interval by interval, with v and θ from
+    :func:`chaplygin_sleigh_velocity`. Returns (q, v) of shapes (N, 4) and (N, 3).
+    """
+    t = np.asarray(t, dtype=float).reshape(-1)
+    vb, w, theta = chaplygin_sleigh_velocity(t, mass, inertia, a, v0, omega0, theta0)
+
+    def vel(s, trig):
+        vs, _, ths = chaplygin_sleigh_velocity(np.array([s]), mass, inertia, a, v0, omega0, theta0)
+        return float(vs[0] * trig(ths[0]))
+
+    px = np.empty_like(t)
+    py = np.empty_like(t)
+    bx, by, prev = x0 - root_offset * math.cos(theta0), y0 - root_offset * math.sin(theta0), 0.0
+    for i in np.argsort(t):
+        ti = float(t[i])
+        bx += scipy.integrate.quad(vel, prev, ti, args=(math.cos,), epsabs=1e-15, epsrel=1e-13, limit=200)[0]
+        by += scipy.integrate.quad(vel, prev, ti, args=(math.sin,), epsabs=1e-15, epsrel=1e-13, limit=200)[0]
+        px[i], py[i], prev = bx, by, ti
+    c, s = np.cos(theta), np.sin(theta)
+    q = np.stack([px + root_offset * c, py + root_offset * s, c, s], axis=-1)
+    v = np.stack([vb, root_offset * w, w], axis=-1)
+    return q, v
+
+
+# --- Rolling disk --------------------------------------------------------------------------
+#
+# A thin uniform disk (radius r, mass m; moments A = m r²/4 about a diameter, C = m r²/2 about
+# the axle) rolls without slipping on z = 0. Angles: heading ψ about the vertical, lean φ about
+# the horizontal forward axis x' (φ > 0 tilts the top towards -y'), spin θ about the axle.
+# In the lean frame (x' forward, y'' axle, z'' from the contact point P to the centre C),
+# s = sin φ, c = cos φ:
+#   disk angular velocity  ω = (φ̇, ω_y, ψ̇ c) with ω_y = ψ̇ s + θ̇, frame rate Ω = (φ̇, ψ̇ s, ψ̇ c);
+#   rolling  v_C = ω × r z'' = r (ω_y, -φ̇, 0), equivalently Ṗ = r θ̇ x' (the contact point moves
+#   like an upright wheel's: ẋ = r θ̇ cos ψ, ẏ = r θ̇ sin ψ).
+# With the contact force F = m a_C + m g e_z and dH_C/dt = -r z'' × F, H_C = (A φ̇, C ω_y, A ψ̇ c):
+#   (A + m r²) φ̈ = -A ψ̇² s c + (C + m r²) ψ̇ ω_y c + m g r s           (moment about x')
+#   (C + m r²) ω̇_y = -m r² ψ̇ φ̇ c                                     (about the axle)
+#   A d(ψ̇ c)/dt + φ̇ (C ω_y - A ψ̇ s) = 0                              (about z'')
+# Energy: H = T + m g r c is conserved.
+
+def rolling_disk_steady_circle(radius, lean, heading_rate, g=9.81):
+    """Steady circular rolling of a thin disk: the spin rate that keeps a given lean and turn.
+
+    With φ̇ = 0 and ψ̇ = Ψ constant the moment equation about x' (see above) leaves the
+    steady-motion condition
+
+        A Ψ² s c - (C + m r²) Ψ ω_y c - m g r s = 0
+        →  ω_y = (Ψ² s c / 4 - (g / r) s) / ((3/2) Ψ c)        (thin disk, m cancels),
+
+    and θ̇ = ω_y - Ψ s. The centre moves on a horizontal circle at speed r ω_y, of radius
+    R_C = r |ω_y / Ψ|; the contact point on a circle of radius R_P = r |θ̇ / Ψ| (the two
+    differ by the horizontal offset r s of the centre from the contact point).
+    Returns a dict: spin_rate (θ̇, the spin joint's velocity), axle_rate (ω_y), heading_rate,
+    centre_radius, contact_radius, centre_speed, contact_speed, height (r c) and period.
+    """
+    if not (math.isfinite(radius) and radius > 0):
+        raise InputError(f"rolling_disk_steady_circle: radius must be a positive number, got {radius!r}")
+    if not (math.isfinite(heading_rate) and heading_rate != 0.0):
+        raise InputError("rolling_disk_steady_circle: heading_rate must be a non-zero number "
+                         f"(a straight line has no circle), got {heading_rate!r}")
+    if not (math.isfinite(lean) and abs(lean) < 0.5 * math.pi - 1e-6):
+        raise InputError(f"rolling_disk_steady_circle: lean must be in (-pi/2, pi/2) (the disk "
+                         f"lies flat at +-pi/2), got {lean!r}")
+    s, c, W = math.sin(lean), math.cos(lean), float(heading_rate)
+    wy = (0.25 * W * W * s * c - (g / radius) * s) / (1.5 * W * c)
+    spin = wy - W * s
+    return {"spin_rate": spin, "axle_rate": wy, "heading_rate": W,
+            "centre_radius": abs(radius * wy / W), "contact_radius": abs(radius * spin / W),
+            "centre_speed": abs(radius * wy), "contact_speed": abs(radius * spin),
+            "height": radius * c, "period": 2.0 * math.pi / abs(W)}
+
+
+def rolling_disk_upright(radius, spin_rate, g=9.81):
+    """Linear stability of a thin disk rolling straight and upright at spin rate Ω.
+
+    Linearising the equations above about φ = 0, ψ̇ = 0, ω_y = Ω: the moment about z'' gives
+    ψ̇ = -(C/A) Ω φ (for ψ̇(0) = 0, φ(0) = 0), and then
+    (A + m r²) φ̈ = (m g r - (C + m r²)(C/A) Ω²) φ, i.e. for the thin disk
+
+        φ̈ = -λ φ,    λ = (4/5) (3 Ω² - g / r).
+
+    Upright rolling is stable for Ω² > g / (3 r): the critical spin rate is Ω_c = √(g/(3r)),
+    the critical forward speed r Ω_c = √(g r / 3). Returns a dict: critical_spin_rate,
+    critical_speed, stable, lam (λ), and rate (√|λ|: the lean's angular frequency when
+    stable, its exponential growth rate when not).
+    """
+    if not (math.isfinite(radius) and radius > 0):
+        raise InputError(f"rolling_disk_upright: radius must be a positive number, got {radius!r}")
+    lam = 0.8 * (3.0 * spin_rate * spin_rate - g / radius)
+    return {"critical_spin_rate": math.sqrt(g / (3.0 * radius)), "critical_speed": math.sqrt(g * radius / 3.0),
+            "stable": lam > 0.0, "lam": lam, "rate": math.sqrt(abs(lam))}
+
+
+def rolling_disk_upright_lean(t, radius, spin_rate, lean_rate0, g=9.81):
+    """Lean φ(t) of the linearised upright disk started at φ = 0, ψ̇ = 0 with φ̇ = ε.
+
+    From :func:`rolling_disk_upright`: φ = (ε/μ) sin μt when stable (μ = √λ), (ε/μ) sinh μt
+    when not (μ = √-λ), ε t at the threshold. Valid while |φ| stays small (errors O(φ³)).
+    """
+    t = np.asarray(t, dtype=float)
+    ref = rolling_disk_upright(radius, spin_rate, g)
+    mu = ref["rate"]
+    if mu == 0.0:
+        return lean_rate0 * t
+    return (lean_rate0 / mu) * (np.sin(mu * t) if ref["stable"] else np.sinh(mu * t))
