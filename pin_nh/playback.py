@@ -66,10 +66,13 @@ CAMERA_FOV_DEG = 75.0    # meshcat's default perspective camera
 
 
 def _meshcat():
-    import meshcat.animation as ma
-    import meshcat.commands as mc
-    import meshcat.geometry as mg
-    import meshcat.path as mp
+    import warnings
+    with warnings.catch_warnings():  # meshcat's package import pulls in its (unused) zmq server module
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import meshcat.animation as ma
+        import meshcat.commands as mc
+        import meshcat.geometry as mg
+        import meshcat.path as mp
     import umsgpack
     return SimpleNamespace(anim=ma, cmd=mc, geom=mg, Path=mp.Path, umsgpack=umsgpack)
 
@@ -281,7 +284,8 @@ def _check_inputs(model, traj, fps, geometry, speed):
     q = np.asarray(traj.q, dtype=float)
     t = np.asarray(traj.t, dtype=float)
     if q.ndim != 2 or q.shape[1] != model.nq:
-        raise InputError(f"trajectory configurations have shape {q.shape}; the model needs N x nq = N x {model.nq}")
+        raise InputError(f"trajectory configurations have shape {q.shape}, but the model has nq = {model.nq} "
+                         f"(need N x {model.nq}: is it the same robot?)")
     if len(t) != len(q) or len(t) == 0:
         raise InputError(f"trajectory has {len(t)} times for {len(q)} configurations (need the same, at least 1)")
     if not (np.isfinite(t).all() and np.isfinite(q).all()):
@@ -474,7 +478,8 @@ class HeadlessChromium:
     networking, component updates, sync off) with a throw-away profile, and WebGL runs on
     SwiftShader. Use as a context manager; :meth:`close` ends the browser process it started.
     JavaScript exceptions, ``console.error`` calls, error log entries and dialogs (``alert``)
-    of the page are collected in :attr:`errors` and :attr:`dialogs`.
+    of the page are collected in :attr:`errors` and :attr:`dialogs`, the URLs it requested in
+    :attr:`requests`.
     """
 
     def __init__(self, executable=None, width=1024, height=640, timeout=60.0):
@@ -483,7 +488,8 @@ class HeadlessChromium:
             raise BrowserError("no Chromium found (looked for $PIN_NH_CHROMIUM, "
                                f"{', '.join(CHROMIUM_NAMES)}); on Debian: apt-get install -y chromium")
         self.timeout = float(timeout)
-        self.errors, self.dialogs, self._events, self._buf, self._id = [], [], [], b"", 0
+        self.errors, self.dialogs, self.requests = [], [], []
+        self._events, self._buf, self._id = [], b"", 0
         self._profile = tempfile.mkdtemp(prefix="pin-nh-chromium-")
         cmd_r, cmd_w = os.pipe()   # we write commands, the browser reads them on fd 3
         res_r, res_w = os.pipe()   # the browser writes answers on fd 4
@@ -518,7 +524,7 @@ class HeadlessChromium:
         self.width, self.height = int(width), int(height)
         target = self.send("Target.createTarget", {"url": "about:blank"})["targetId"]
         self.session = self.send("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
-        for method in ("Runtime.enable", "Page.enable", "Log.enable"):
+        for method in ("Runtime.enable", "Page.enable", "Log.enable", "Network.enable"):
             self.send(method, session=True)
         self.send("Emulation.setDeviceMetricsOverride", {"width": self.width, "height": self.height,
                                                           "deviceScaleFactor": 1, "mobile": False}, session=True)
@@ -549,6 +555,8 @@ class HeadlessChromium:
             self.errors.append("console.error: " + " ".join(str(a) for a in args))
         elif method == "Log.entryAdded" and params.get("entry", {}).get("level") == "error":
             self.errors.append("log: " + params["entry"].get("text", ""))
+        elif method == "Network.requestWillBeSent":
+            self.requests.append(params.get("request", {}).get("url", ""))
         elif method == "Page.javascriptDialogOpening":
             self.dialogs.append(params.get("message", ""))
             self.send("Page.handleJavaScriptDialog", {"accept": True}, session=True, wait=False)
