@@ -63,6 +63,7 @@ from .errors import InputError, did_you_mean
 from .trajectory import _atomic_write, json_default
 
 SCHEMA_VERSION = 1
+PICK_RESIDUAL = 1e-10
 FIXED_INTEGRATORS = ("euler", "symplectic_euler", "rk4", "ab3")
 SCIPY_INTEGRATORS = ("scipy:DOP853", "scipy:Radau")
 NOMINAL_ORDER = {"euler": 1, "symplectic_euler": 1, "rk4": 4, "ab3": 3}
@@ -187,28 +188,74 @@ def _wheel_reference(scene, q0, v0, T):
                              "(pin_nh.references.rolling_wheel)")
 
 
-def _named_reference(fn_name, kind, description):
-    """A reference function of :mod:`pin_nh.references`, if it exists, else a tight run.
+class _Tight:
+    """Factory of a tight-run reference (picklable, unlike a lambda)."""
 
-    The function is called ``fn(t, q0=..., v0=...)`` when it accepts those keywords, else
-    ``fn(t)`` (its own default initial state, which must then be the scene's)."""
-    def make(scene, q0, v0, T):
-        import inspect
-        from . import references
-        fn = getattr(references, fn_name, None)
-        if fn is None:
-            return TightReference(scene.path or scene.name, q0, v0, T)
-        params = inspect.signature(fn).parameters
-        kw = {}
-        if "q0" in params and "v0" in params:
-            kw = {"q0": [float(x) for x in q0], "v0": [float(x) for x in v0]}
-        ref = FunctionReference(fn_name, kw, kind, description)
-        qr, vr = ref(np.array([0.0]))
-        if not (np.allclose(qr[0], q0, atol=1e-9) and np.allclose(vr[0], v0, atol=1e-9)):
-            raise RuntimeError(f"{fn_name}: reference starts at q={qr[0]}, v={vr[0]}, the scene at q={q0}, "
-                               f"v={v0}")
-        return ref
-    return make
+    def __call__(self, scene, q0, v0, T):
+        return TightReference(scene.path or scene.name, q0, v0, T)
+
+
+def _sleigh_reference(scene, q0, v0, T):
+    """The sleigh's closed form with m, I, a and the blade offset read off the Pinocchio model
+    (one body on a planar root, the skate frame on the body x axis)."""
+    from .constraints import SkateContact
+    model = scene.robot.model
+    skates = [c for c in scene.constraints if isinstance(c, SkateContact)]
+    if scene.robot.root_joint != "planar" or model.njoints != 2 or len(skates) != 1:
+        return TightReference(scene.path or scene.name, q0, v0, T)
+    frame = model.frames[skates[0].fid]
+    blade = frame.placement
+    inertia = model.inertias[1]
+    if not (frame.parentJoint == 1 and np.allclose(blade.rotation @ skates[0].direction, [1.0, 0.0, 0.0])
+            and abs(blade.translation[1]) < 1e-12 and abs(inertia.lever[1]) < 1e-12):
+        return TightReference(scene.path or scene.name, q0, v0, T)
+    offset = -float(blade.translation[0])
+    kw = dict(mass=float(inertia.mass), inertia=float(inertia.inertia[2, 2]),
+              a=float(inertia.lever[0]) + offset, v0=float(v0[0]), omega0=float(v0[2]), root_offset=offset,
+              x0=float(q0[0]), y0=float(q0[1]), theta0=math.atan2(q0[3], q0[2]))
+    return FunctionReference("chaplygin_sleigh", kw, "closed_form",
+                             "closed form v = V tanh(k(t - t0)), ω = W sech(k(t - t0)), heading by the "
+                             "Gudermannian, blade path by quadrature (pin_nh.references.chaplygin_sleigh)")
+
+
+class SteadyCircleReference(Reference):
+    """Steady circular rolling of the thin disk: lean constant, heading and spin at constant
+    rates, the contact point on a circle (ẋ = r θ̇ cos ψ, ẏ = r θ̇ sin ψ integrated in closed
+    form); the spin rate from :func:`pin_nh.references.rolling_disk_steady_circle`.
+    q = [x, y, ψ, φ, θ] in the rolling_disk model's order."""
+
+    kind = "closed_form"
+    description = ("steady circle in closed form: lean constant, heading and spin at the rates of "
+                   "pin_nh.references.rolling_disk_steady_circle, contact point on a circle")
+
+    def __init__(self, q0, v0, radius):
+        self.q0, self.v0, self.r = np.array(q0, float), np.array(v0, float), float(radius)
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float).reshape(-1)
+        x0, y0, psi0, phi0, th0 = self.q0
+        W, spin = self.v0[2], self.v0[4]
+        psi = psi0 + W * t
+        R = self.r * spin / W
+        q = np.stack([x0 + R * (np.sin(psi) - math.sin(psi0)), y0 - R * (np.cos(psi) - math.cos(psi0)), psi,
+                      np.full_like(t, phi0), th0 + spin * t], axis=-1)
+        v = np.stack([self.r * spin * np.cos(psi), self.r * spin * np.sin(psi), np.full_like(t, W),
+                      np.zeros_like(t), np.full_like(t, spin)], axis=-1)
+        return q, v
+
+
+def _disk_reference(scene, q0, v0, T):
+    """The steady circle if the scene starts on one (checked against the steady-motion
+    condition), otherwise a tight run."""
+    from .references import rolling_disk_steady_circle
+    names = scene.robot.joint_names()
+    if names == ["x", "y", "heading", "lean", "spin"] and len(scene.constraints) == 1 and v0[2] != 0:
+        r = scene.constraints[0].radius
+        g = float(np.linalg.norm(scene.robot.model.gravity.linear))
+        steady = rolling_disk_steady_circle(r, float(q0[3]), float(v0[2]), g=g)
+        if abs(v0[3]) < 1e-12 and abs(steady["spin_rate"] - v0[4]) <= 1e-9 * abs(v0[4]):
+            return SteadyCircleReference(q0, v0, r)
+    return TightReference(scene.path or scene.name, q0, v0, T)
 
 
 @dataclass(frozen=True)
@@ -224,19 +271,15 @@ class Case:
     quick_dts: tuple = (0.04, 0.02, 0.01)
     quick_rtols: tuple = (1e-5, 1e-8)
     save_dt: float = 0.1
-    max_step: float = 1.0
+    max_step: float | None = None   # largest step of scipy's methods (None: save_dt)
     notes: str = ""
     extra: dict = field(default_factory=dict)
 
 
 CASES = {
     "rolling_wheel": Case("rolling_wheel", _wheel_reference),
-    "chaplygin_sleigh": Case("chaplygin_sleigh", _named_reference(
-        "chaplygin_sleigh", "quadrature", "reduced equations of the sleigh (pin_nh.references.chaplygin_sleigh)")),
-    "rolling_disk": Case("rolling_disk", _named_reference(
-        "rolling_disk", "quadrature", "reduced equations of the rolling disk (pin_nh.references.rolling_disk)"),
-        T=5.0, quick_T=2.0, dts=(0.02, 0.01, 0.005, 0.002, 0.001), quick_dts=(0.01, 0.005, 0.0025),
-        save_dt=0.02, max_step=0.5),
+    "chaplygin_sleigh": Case("chaplygin_sleigh", _sleigh_reference),
+    "rolling_disk": Case("rolling_disk", _disk_reference, extra={"body_joint": "spin"}),
 }
 DEFAULT_SCENES = ("rolling_wheel", "chaplygin_sleigh", "rolling_disk")
 
@@ -245,7 +288,7 @@ def case_for(name) -> Case:
     """The benchmark case of a scene; a scene without one gets a tight-run reference."""
     if name in CASES:
         return CASES[name]
-    return Case(name, lambda scene, q0, v0, T: TightReference(scene.path or scene.name, q0, v0, T))
+    return Case(name, _Tight())
 
 
 # --------------------------------------------------------------------------------------------
@@ -282,6 +325,29 @@ def score(model, traj, reference, H0=None):
             "q_error_t": dq, "energy_error_t": e}
 
 
+def body_placements(model, joint, qs, vs):
+    """World placements (SE3) and LOCAL twists (6-vectors) of a joint's frame along (q, v)."""
+    data = model.createData()
+    jid = model.getJointId(joint)
+    Ms, Vs = [], []
+    for q, v in zip(qs, vs):
+        pin.forwardKinematics(model, data, q, v)
+        Ms.append(data.oMi[jid].copy())
+        Vs.append(data.v[jid].vector.copy())
+    return Ms, np.array(Vs)
+
+
+def body_errors(model, joint, t, qs, vs, reference):
+    """Pose and twist errors of one body against the reference, the measure shared with peers
+    that do not use pin_nh's coordinates: max_k ‖log6(M_ref(t_k)⁻¹ M_k)‖ and
+    max_k ‖V_k - V_ref(t_k)‖ (LOCAL twists)."""
+    qr, vr = reference(t)
+    M, V = body_placements(model, joint, qs, vs)
+    Mr, Vr = body_placements(model, joint, qr, vr)
+    pose = max(float(np.linalg.norm(pin.log6(a.actInv(b)).vector)) for a, b in zip(Mr, M))
+    return {"body_joint": joint, "pose_error": pose, "twist_error": float(np.linalg.norm(V - Vr, axis=1).max())}
+
+
 def run_point(point: dict) -> dict:
     """Simulate one point of the sweep and score it (the executor's task; picklable input)."""
     from .simulate import simulate
@@ -302,6 +368,8 @@ def run_point(point: dict) -> dict:
     sc = score(system.model, traj, point["reference"])
     idx = _downsample(len(traj.t))
     out.update({k: sc[k] for k in ("q_error", "v_error", "max_residual", "energy_error")})
+    if point.get("body_joint"):
+        out.update(body_errors(system.model, point["body_joint"], traj.t, traj.q, traj.v, point["reference"]))
     out["series"] = {"t": traj.t[idx].tolist(), "residual": traj.constraint_residual[idx].tolist(),
                      "energy_error": sc["energy_error_t"][idx].tolist()}
     return out
@@ -323,7 +391,7 @@ def sweep_points(name, quick=False):
     fixed = ("euler", "rk4", "ab3") if quick else FIXED_INTEGRATORS
     scipys = ("scipy:DOP853",) if quick else SCIPY_INTEGRATORS
     base = {"scene": scene.name, "scene_path": str(scene.path or name), "q0": q0.tolist(), "v0": v0.tolist(),
-            "T": T, "save_dt": case.save_dt, "reference": ref}
+            "T": T, "save_dt": case.save_dt, "reference": ref, "body_joint": case.extra.get("body_joint")}
     points = []
     for label, stab, gamma, metric, energy in stabs:
         common = dict(base, stabilizer=stab, gamma=gamma if stab == "baumgarte" else None, metric=metric,
@@ -334,13 +402,15 @@ def sweep_points(name, quick=False):
                                    rtol=None, atol=None))
         for integ in scipys:
             for rtol in (case.quick_rtols if quick else case.rtols):
-                points.append(dict(common, line=line_label(integ, label), integrator=integ, dt=case.max_step,
-                                   rtol=rtol, atol=rtol * 1e-2))
+                points.append(dict(common, line=line_label(integ, label), integrator=integ,
+                                   dt=case.max_step or case.save_dt, rtol=rtol, atol=rtol * 1e-2))
     header = {"reference": {"kind": ref.kind, "description": ref.description}, "T": T, "save_dt": case.save_dt,
               "q0": q0.tolist(), "v0": v0.tolist(), "start": "consistent: scene v0 projected (Eq. 16, mass)"}
     if case.notes:
         header["notes"] = case.notes
-    return points, header
+    if case.extra.get("body_joint"):
+        header["body_joint"] = case.extra["body_joint"]
+    return points, header, ref
 
 
 # --------------------------------------------------------------------------------------------
@@ -406,15 +476,17 @@ class _Serial(concurrent.futures.Executor):
 def run_sweep(points, executor, progress=False):
     """Run ``points`` through ``executor``; results in the order of ``points``."""
     futures = [executor.submit(run_point, p) for p in points]
-    done = 0
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(points), unit="run", file=sys.stderr, leave=False, disable=None)
     results = []
     for f in futures:
         results.append(f.result())
-        done += 1
-        if progress:
-            print(f"\r  {done}/{len(points)} runs", end="", file=sys.stderr, flush=True)
-    if progress:
-        print(file=sys.stderr)
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
     return results
 
 
@@ -449,9 +521,12 @@ def observed_orders(points, floor=1e-10):
     return rows
 
 
-def cheapest(points, target, key="q_error"):
-    """The finished run of least CPU time whose error is at most ``target`` (or None)."""
-    ok = [p for p in points if p["status"] == "ok" and p[key] <= target]
+def cheapest(points, target, key="q_error", max_residual=math.inf, fixed_step=False):
+    """The finished run of least CPU time whose error is at most ``target`` (or None), among
+    runs whose constraint residual stays below ``max_residual`` (and fixed-step runs only if
+    ``fixed_step``)."""
+    ok = [p for p in points if p["status"] == "ok" and p[key] <= target and p["max_residual"] <= max_residual
+          and not (fixed_step and p["rtol"] is not None)]
     return min(ok, key=lambda p: p["cpu_time_s"]) if ok else None
 
 
@@ -563,16 +638,22 @@ def markdown(results) -> str:
                 f"T = {sc['T']:g} s; errors are maxima over the saved times.", "",
                 f"![work-precision]({name}_work_precision.png)", "",
                 f"![residual]({name}_residual.png) ![energy]({name}_energy.png)", ""]
-        out += ["### What to pick", "", "| q error at most | cheapest run | CPU [s] | q error | residual | energy error |",
-                "|---|---|---|---|---|---|"]
+        out += ["### What to pick", "",
+                "Cheapest finished run reaching each q error: among all runs, among runs that also keep the "
+                f"constraint residual below {PICK_RESIDUAL:g}, and among fixed-step runs (a fixed step rate, "
+                "as a controller loop needs) with that residual.", "",
+                "| q error at most | cheapest run | CPU [s] | keeping ‖Bv+c‖ small | CPU [s] | fixed step, ‖Bv+c‖ small | CPU [s] |",
+                "|---|---|---|---|---|---|---|"]
         for target in (1e-2, 1e-4, 1e-6, 1e-8, 1e-10):
-            p = cheapest(pts, target)
-            if p is None:
-                out.append(f"| {target:.0e} | not reached | | | | |")
-            else:
-                step = f"dt={p['dt']:g}" if p["rtol"] is None else f"rtol={p['rtol']:g}"
-                out.append(f"| {target:.0e} | {p['line']} ({step}) | {p['cpu_time_s']:.3f} | {_fmt(p['q_error'])} | "
-                           f"{_fmt(p['max_residual'])} | {_fmt(p['energy_error'])} |")
+            cells = []
+            for kw in ({}, {"max_residual": PICK_RESIDUAL}, {"max_residual": PICK_RESIDUAL, "fixed_step": True}):
+                p = cheapest(pts, target, **kw)
+                if p is None:
+                    cells += ["not reached", ""]
+                else:
+                    step = f"dt={p['dt']:g}" if p["rtol"] is None else f"rtol={p['rtol']:g}"
+                    cells += [f"{p['line']} ({step}): {_fmt(p['q_error'])}", f"{p['cpu_time_s']:.3f}"]
+            out.append(f"| {target:.0e} | " + " | ".join(cells) + " |")
         out += ["", "### Observed orders (slope of log q error vs log dt, finest three finished step sizes)", "",
                 "| line | nominal | observed | dts |", "|---|---|---|---|"]
         for r in sc["observed_orders"]:
@@ -618,15 +699,16 @@ def bench(scenes=DEFAULT_SCENES, out="bench", quick=False, executor="process", s
     wall0 = time.perf_counter()
     results = {"schema": SCHEMA_VERSION, "created_by": "pin-nh bench", "quick": bool(quick), "scenes": {},
                "skipped": {}, "versions": _versions()}
-    all_points, headers = [], {}
+    all_points, headers, refs = [], {}, {}
     for name in scenes:
         if name not in available and not (str(name).endswith(".toml") and Path(name).is_file()):
             if name in DEFAULT_SCENES:
                 results["skipped"][name] = "no built-in scene of that name in this installation"
                 continue
             raise InputError(f"scene {did_you_mean(name, available)} (or a path to a .toml scene file)")
-        pts, header = sweep_points(name, quick=quick)
+        pts, header, ref = sweep_points(name, quick=quick)
         headers[name] = header
+        refs[name] = ref
         all_points += pts
     ex, nworkers = make_executor(executor, scheduler, workers)
     results["executor"], results["workers"] = executor, nworkers
@@ -637,7 +719,12 @@ def bench(scenes=DEFAULT_SCENES, out="bench", quick=False, executor="process", s
         results["scenes"][_load(name)[0].name] = dict(header, observed_orders=observed_orders(pts), points=pts)
     if peers:
         from .peers import mujoco_disk_comparison
-        results["peers"] = {"mujoco": mujoco_disk_comparison(results, quick=quick)}
+        disk = "rolling_disk"
+        if disk in headers:
+            results["peers"] = {"mujoco": mujoco_disk_comparison(_load(disk)[0], headers[disk], refs[disk],
+                                                                 results["scenes"][disk]["points"], quick=quick)}
+        else:
+            results["peers"] = {"mujoco": {"skipped": "the rolling_disk scene is not part of this run"}}
     results["wall_time_s"] = time.perf_counter() - wall0
     write(results, out, plots=plots)
     return results

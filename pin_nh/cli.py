@@ -44,6 +44,8 @@ def _parser():
                    help="robot geometry shown in the --html playback (collision: smaller files)")
     r.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks on errors")
+    from .bench import add_parser as add_bench_parser
+    add_bench_parser(sub)
     return p
 
 
@@ -112,6 +114,9 @@ def cmd_run(args):
 def main(argv=None):
     args = _parser().parse_args(argv)
     try:
+        if args.command == "bench":
+            from .bench import cmd_bench
+            return cmd_bench(args)
         return {"scenes": cmd_scenes, "run": cmd_run}[args.command](args)
     except PinNhError as exc:
         if args.debug:
