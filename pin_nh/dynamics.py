@@ -59,6 +59,7 @@ class ConstrainedSystem:
             self._views.append((con, self.B[sl], self.c[sl], self.drift[sl]))
             i += con.rows
         self.rank_rtol = float(rank_rtol)
+        self.dropped_row_rtol = 1e-14   # rows chosen again when a dropped row is violated beyond this
         self.rank_check_interval = int(rank_check_interval)
         self.rows = None            # indices of the independent rows in use (None: all)
         self.rank = self.m
@@ -110,6 +111,14 @@ class ConstrainedSystem:
             return 0.0
         B, c = self.evaluate(t, q)
         return float(np.linalg.norm(B @ v + c))
+
+    def mobility(self, t=None, q=None) -> int:
+        """nv − rank(B): how many independent velocities the constraints leave (at (q, t) if
+        given, else at the last row selection). 0 means the constraints are inconsistent
+        with any motion: B v + c = 0 admits only one velocity (v = 0 for c = 0)."""
+        if q is not None:
+            self.select_rows(t, q)
+        return self.nv - self.rank
 
     def select_rows(self, t=None, q=None):
         """Choose linearly independent rows of B (at (q, t) if given, else the current B)."""
@@ -217,7 +226,10 @@ class ConstrainedSystem:
                 break
             # dropped rows must follow: if not, the rank structure changed here
             full = self.B @ v_new + self.c
-            if np.linalg.norm(full) <= 1e-12 * (1.0 + np.linalg.norm(self.B @ v)):
+            # a row set that was independent at the last check can become ill-conditioned as
+            # the robot turns (world-axis rows mix): the dropped rows then show it first
+            if np.linalg.norm(full) <= self.dropped_row_rtol * (1.0 + np.linalg.norm(self.B @ v)
+                                                                 + float(np.abs(self.B).max()) * np.linalg.norm(v_new)):
                 break
             self.select_rows()
         impulse = -(B.T @ mu)

@@ -154,6 +154,10 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
         "nq": model.nq, "nv": model.nv,
         "constraint_rows": system.m,
         "constraint_rank": rank0,
+        "mobility": model.nv - rank0,
+        "warnings": ([f"constraints admit only v = 0: rank {rank0} of B equals nv = {model.nv} at t0 "
+                      "(no motion is compatible with the contacts, e.g. steering that violates Ackermann)"]
+                     if system.m and rank0 == model.nv else []),
         "constraint_rank_changes": system.rank_changes,
         "integrator": integ.name,
         "integrator_order": integ.order,
