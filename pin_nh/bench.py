@@ -694,12 +694,19 @@ def bench(scenes=DEFAULT_SCENES, out="bench", quick=False, executor="process", s
     Returns the results dictionary."""
     from .scene import builtin_scenes
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     available = builtin_scenes()
     wall0 = time.perf_counter()
     results = {"schema": SCHEMA_VERSION, "created_by": "pin-nh bench", "quick": bool(quick), "scenes": {},
                "skipped": {}, "versions": _versions()}
     all_points, headers, refs = [], {}, {}
+    for name in scenes:
+        if name not in available and not (str(name).endswith(".toml") and Path(name).is_file()) \
+                and name not in DEFAULT_SCENES:
+            raise InputError(f"scene {did_you_mean(name, available)} (or a path to a .toml scene file)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot use {str(out)!r} as the output folder: {exc}") from exc
     for name in scenes:
         if name not in available and not (str(name).endswith(".toml") and Path(name).is_file()):
             if name in DEFAULT_SCENES:

@@ -50,13 +50,13 @@ def disk_parameters(scene):
     The thickness is r/1000: pin_nh's contact is the rim of the disk's mid-plane, and a thick
     MuJoCo cylinder would roll on the edge of its rim instead (2 cm, the URDF's collision
     cylinder, lowers the contact by (t/2) sin(lean) and changes the motion)."""
-    from .constraints import RollingContact
+    from .constraints import RollingContact, joint_axis
     rolls = [c for c in scene.constraints if isinstance(c, RollingContact)]
     if len(rolls) != 1:
         raise InputError(f"the MuJoCo disk needs a scene with one rolling contact, {scene.name!r} has {len(rolls)}")
     con = rolls[0]
     model = scene.robot.model
-    jid = con.jid
+    jid = scene.robot.joint_id(con.joint)
     for k in range(1, model.njoints):
         if k != jid and model.inertias[k].mass > 0:
             raise InputError(f"the MuJoCo disk is one free body: joint {model.names[k]!r} of {scene.name!r} "
@@ -64,7 +64,7 @@ def disk_parameters(scene):
     I = model.inertias[jid]
     thickness = 1e-3 * con.radius
     return {"radius": con.radius, "thickness": thickness, "joint": con.joint, "jid": jid, "mass": float(I.mass),
-            "com": np.array(I.lever), "inertia": np.array(I.inertia), "axle": np.array(con.axis, float)}
+            "com": np.array(I.lever), "inertia": np.array(I.inertia), "axle": np.array(joint_axis(model.joints[jid]), float)}
 
 
 def _f(*xs):

@@ -1,0 +1,152 @@
+"""The work-precision benchmark: schema, convergence, references, executors, MuJoCo peer."""
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+
+from pin_nh import bench
+from pin_nh.cli import main
+
+POINT_KEYS = {"scene", "line", "integrator", "stabilizer", "gamma", "metric", "energy", "dt", "rtol", "atol",
+              "status", "message", "steps", "rhs_evaluations", "cpu_time_s", "wall_time_s", "q_error", "v_error",
+              "max_residual", "energy_error", "series"}
+
+
+@pytest.fixture(scope="module")
+def quick_wheel(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    assert main(["bench", "rolling_wheel", "--quick", "--out", str(out), "--no-peers", "--quiet"]) == 0
+    return out, json.loads((out / "results.json").read_text())
+
+
+def test_quick_schema_and_files(quick_wheel):
+    out, res = quick_wheel
+    assert res["schema"] == bench.SCHEMA_VERSION and res["quick"] is True
+    assert res["executor"] == "process" and res["workers"] >= 1
+    sc = res["scenes"]["rolling_wheel"]
+    assert sc["reference"]["kind"] in ("closed_form", "quadrature", "tight_run")
+    assert len(sc["q0"]) == 4 and len(sc["v0"]) == 4
+    pts = sc["points"]
+    integrators = {p["integrator"] for p in pts}
+    stabilizers = {(p["stabilizer"], p["energy"]) for p in pts}
+    assert {"euler", "rk4", "ab3", "scipy:DOP853"} <= integrators
+    assert {("none", False), ("baumgarte", False), ("velocity_correction", False),
+            ("velocity_correction", True)} <= stabilizers
+    for p in pts:
+        assert POINT_KEYS <= set(p), POINT_KEYS - set(p)
+        assert p["status"] == "ok", p["message"]
+        assert p["steps"] > 0 and p["rhs_evaluations"] >= p["steps"] and p["cpu_time_s"] > 0
+        for k in ("q_error", "v_error", "max_residual", "energy_error"):
+            assert math.isfinite(p[k]) and p[k] >= 0
+        assert len(p["series"]["t"]) == len(p["series"]["residual"]) == len(p["series"]["energy_error"]) <= 201
+        assert (p["rtol"] is None) == (p["integrator"] in bench.FIXED_INTEGRATORS)
+    for name in ("report.md", "rolling_wheel_work_precision.png", "rolling_wheel_residual.png",
+                 "rolling_wheel_energy.png"):
+        assert (out / name).stat().st_size > 0
+    assert "What to pick" in (out / "report.md").read_text()
+
+
+def test_quick_errors_fall_with_dt_at_the_nominal_order(quick_wheel):
+    _, res = quick_wheel
+    pts = res["scenes"]["rolling_wheel"]["points"]
+    fixed = [ln for ln, ps in bench.lines_of(pts).items() if ps[0]["rtol"] is None]
+    assert len(fixed) >= 12
+    for line in fixed:
+        ps = sorted(bench.lines_of(pts)[line], key=lambda p: -p["dt"])
+        errs = [p["q_error"] for p in ps]
+        assert all(b < a for a, b in zip(errs, errs[1:])), (line, errs)
+    for row in res["scenes"]["rolling_wheel"]["observed_orders"]:
+        assert row["observed"] is not None, row
+        assert abs(row["observed"] - row["nominal"]) < 0.35, row
+    # the velocity correction keeps B v + c at round-off, no stabilization lets it drift
+    vc = [p for p in pts if p["stabilizer"] == "velocity_correction"]
+    none = [p for p in pts if p["stabilizer"] == "none" and p["integrator"] == "euler"]
+    assert max(p["max_residual"] for p in vc) < 1e-12 < min(p["max_residual"] for p in none)
+
+
+def test_tight_reference_matches_the_wheel_closed_form():
+    scene, make = bench._load("rolling_wheel")
+    q0, v0 = bench.consistent_state(make(), scene.q0, scene.v0)
+    exact = bench._wheel_reference(scene, q0, v0, 2.0)
+    tight = bench.TightReference("rolling_wheel", q0, v0, 2.0)
+    t = np.linspace(0.0, 2.0, 23)
+    (qa, va), (qb, vb) = exact(t), tight(t)
+    assert np.abs(qa - qb).max() < 1e-9 and np.abs(va - vb).max() < 1e-9
+
+
+def test_disk_steady_circle_matches_a_tight_run():
+    scene, make = bench._load("rolling_disk")
+    q0, v0 = bench.consistent_state(make(), scene.q0, scene.v0)
+    ref = bench._disk_reference(scene, q0, v0, 1.0)
+    assert isinstance(ref, bench.SteadyCircleReference)
+    tight = bench.TightReference("rolling_disk", q0, v0, 1.0)
+    t = np.linspace(0.0, 1.0, 11)
+    (qa, va), (qb, vb) = ref(t), tight(t)
+    assert np.abs(qa - qb).max() < 1e-8 and np.abs(va - vb).max() < 1e-8
+
+
+def test_sleigh_reference_starts_at_the_scene_state():
+    scene, make = bench._load("chaplygin_sleigh")
+    q0, v0 = bench.consistent_state(make(), scene.q0, scene.v0)
+    ref = bench._sleigh_reference(scene, q0, v0, 5.0)
+    assert ref.kind == "closed_form"
+    q, v = ref(np.array([0.0]))
+    assert np.allclose(q[0], q0, atol=1e-12) and np.allclose(v[0], v0, atol=1e-12)
+
+
+def _small_sweep():
+    pts, _, _ = bench.sweep_points("rolling_wheel", quick=True)
+    keep = [p for p in pts if p["dt"] == 0.04 or p["rtol"] == 1e-5]
+    return [dict(p, T=1.0) for p in keep[:6]]
+
+
+def _scores(results):
+    return [(r["line"], r["dt"], r["steps"], r["rhs_evaluations"], r["q_error"], r["v_error"], r["max_residual"],
+             r["energy_error"]) for r in results]
+
+
+def test_dask_local_cluster_gives_the_local_results():
+    distributed = pytest.importorskip("distributed", reason="dask.distributed is in the optional [bench] extra")
+    points = _small_sweep()
+    ex, _ = bench.make_executor("process", workers=2)
+    with ex as pool:
+        local = bench.run_sweep(points, pool)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        ex, n = bench.make_executor("dask", scheduler=cl.scheduler_address)
+        assert n == 1
+        with ex as pool:
+            remote = bench.run_sweep(points, pool)
+    assert _scores(remote) == _scores(local)
+    assert all(r["cpu_time_s"] > 0 for r in remote)
+
+
+def test_bad_input_is_a_clear_error(capsys, tmp_path):
+    assert main(["bench", "no_such_scene", "--quick", "--out", str(tmp_path)]) == 2
+    assert "no_such_scene" in capsys.readouterr().err
+    assert main(["bench", "rolling_wheel", "--quick", "--out", os.devnull]) == 2
+    assert "output folder" in capsys.readouterr().err
+    assert main(["bench", "rolling_wheel", "--executor", "dask", "--quick"]) == 2
+    assert "--scheduler" in capsys.readouterr().err
+    assert main(["bench", "rolling_wheel", "--workers", "0"]) == 2
+    assert "--workers" in capsys.readouterr().err
+
+
+def test_mujoco_disk_beside_pin_nh():
+    if os.environ.get("CI", "").lower() != "true":
+        pytest.importorskip("mujoco", reason="mujoco is in the optional [bench] extra")
+    from pin_nh import peers
+    pts, header, ref = bench.sweep_points("rolling_disk", quick=True)
+    header = dict(header, T=1.0)
+    mine = [bench.run_point(dict(p, T=1.0)) for p in pts if p["line"] == "rk4 + vc mass"]
+    res = peers.mujoco_disk_comparison(bench._load("rolling_disk")[0], header, ref, mine, quick=True)
+    assert res["scene"] == "rolling_disk" and len(res["points"]) == 2 * len(peers.DTS_QUICK)
+    for p in res["points"]:
+        assert p["status"] == "ok"
+        assert p["series"]["pose_error"][0] < 1e-9          # same initial state as pin_nh
+        assert 0 < p["max_slip"] and math.isfinite(p["pose_error"])
+    # pin_nh's fixed-step runs converge, MuJoCo's soft contact leaves a floor above them
+    assert res["comparison"]["pin_nh_best_pose_error"] < 1e-6 < res["comparison"]["mujoco_best_pose_error"]
+    assert len(res["comparison"]["rows"]) == len(res["points"])
+    assert "MuJoCo" in "\n".join(peers.markdown_section({"mujoco": res}, {}))
