@@ -148,7 +148,7 @@ def test_steady_circle(scene, energy):
     assert np.max(tr.constraint_residual) <= 1e-14
 
 
-@pytest.mark.parametrize("factor", [0.9, 1.1])
+@pytest.mark.parametrize("factor", [0.9, 0.97, 1.03, 1.1])
 def test_upright_rolling_matches_linear_stability(factor):
     """Straight upright rolling at spin Ω nudged by a lean rate ε = 1e-6: the lean follows
     (ε/μ) sin μt above Ω_c = √(g/(3r)), (ε/μ) sinh μt below it."""
