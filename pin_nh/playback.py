@@ -15,7 +15,10 @@ What the page shows
   primitives as meshcat primitives;
 * a ground plane under the whole path and the contact points' ground trace (one line per
   contact, :func:`pin_nh.plots.contact_traces` at the frame times);
-* the motion as a meshcat animation at ``fps`` frames per second: the trajectory is resampled
+* the motion as a meshcat animation of the joints that carry geometry (placements oMi from
+  forward kinematics; each geometry object hangs below its joint at its fixed placement, so
+  the file grows with the moving joints, not the number of meshes) at ``fps`` frames per
+  second: the trajectory is resampled
   at t0 + k / fps (and its last time), each configuration interpolated on the Lie group
   between the two saved states around it (``pin.interpolate``), not frame-skipped; playback
   is real time (``speed`` = 1) and loops;
@@ -28,7 +31,7 @@ viewer's scene tree shows them as HTML). The output is byte-identical for equal 
 ids are counters, not random UUIDs, and floats are packed in single precision.
 
 The page exposes ``window.pin_nh = {duration, t0, fps, frames, scene, seek(t), play(), pause(),
-time(), showRobot(flag)}`` so that tests (and users' scripts) can drive it deterministically.
+time(), placement(path), showRobot(flag)}`` so that tests (and users' scripts) can drive it deterministically.
 
 :func:`browser_screenshots` opens a written page in headless Chromium through the DevTools
 protocol over a pipe (``--remote-debugging-pipe``: no port is opened) and returns PNG
@@ -262,10 +265,12 @@ class PlaybackReport:
     duration_s: float
     meshes: int
     geometry: str
+    animated_joints: int
 
     def line(self) -> str:
         return (f"wrote {self.path} ({self.size_bytes / 1e6:.2f} MB, {self.frames} frames, "
-                f"{self.duration_s:g} s of motion, {self.meshes} mesh files, {self.geometry} geometry, "
+                f"{self.duration_s:g} s of motion, {self.animated_joints} moving joints, {self.meshes} mesh "
+                f"files, {self.geometry} geometry, "
                 f"{self.write_time_s:.2f} s)")
 
 
@@ -329,49 +334,52 @@ def playback_html(robot_or_system, traj, fps=30, geometry="visual", title=None, 
     ids = _Ids()
     meshes = _Meshes()
     commands = []
-    names = []
-    used = set()
+    # one node per joint that carries geometry, animated with the joint's placement oMi; the
+    # geometry objects sit below it at their fixed placement in the joint frame
+    joint_nodes = {}
+    for go in gmodel.geometryObjects:
+        j = int(go.parentJoint)
+        if j not in joint_nodes:
+            joint_nodes[j] = f"j{j:03d}_{safe_path_name(model.names[j])}"
     for i, go in enumerate(gmodel.geometryObjects):
-        name = f"{i:03d}_{safe_path_name(go.name)}"
-        while name in used:
-            name += "_"
-        used.add(name)
-        names.append(name)
-        base = ("pin_nh", "robot", name)
-        parts = _shape_parts(mc, go, meshes, ids)
-        for j, (shape, mat) in enumerate(parts):
-            path = Path_(base + (f"part{j}",))
+        base = ("pin_nh", "robot", joint_nodes[int(go.parentJoint)], f"g{i:03d}_{safe_path_name(go.name)}")
+        commands.append(mc.cmd.SetTransform(go.placement.homogeneous, Path_(base)).lower())
+        for k, (shape, mat) in enumerate(_shape_parts(mc, go, meshes, ids)):
+            path = Path_(base + (f"part{k}",))
             obj = ids(mg.Mesh(ids(shape), _material(mc, go, ids)))
             commands.append(mc.cmd.SetObject(obj, path=path).lower())
             commands.append(mc.cmd.SetTransform(mat, path).lower())
 
-    # placements of every geometry at every frame (Eq.-free: forward kinematics only)
-    ng = gmodel.ngeoms
-    pos = np.empty((len(times), ng, 3))
-    quat = np.empty((len(times), ng, 4))
+    # joint placements at every frame (forward kinematics), geometry origins for the framing
+    moving = sorted(j for j in joint_nodes if j > 0)
+    pos = np.empty((len(times), len(moving), 3))
+    quat = np.empty((len(times), len(moving), 4))
+    origins = np.empty((len(times), gmodel.ngeoms, 3))
     for k in range(len(times)):
         pin.forwardKinematics(model, data, Q[k])
         pin.updateGeometryPlacements(model, data, gmodel, gdata)
-        for g in range(ng):
-            M = gdata.oMg[g]
-            pos[k, g] = M.translation
-            quat[k, g] = pin.Quaternion(M.rotation).coeffs()  # x, y, z, w: three.js order
+        for n, j in enumerate(moving):
+            M = data.oMi[j]
+            pos[k, n] = M.translation
+            quat[k, n] = pin.Quaternion(M.rotation).coeffs()  # x, y, z, w: three.js order
+        for g in range(gmodel.ngeoms):
+            origins[k, g] = gdata.oMg[g].translation
     # keep quaternion signs continuous so that interpolation between keys is the short way
     for k in range(1, len(times)):
-        flip = np.einsum("gi,gi->g", quat[k], quat[k - 1]) < 0
+        flip = np.einsum("ni,ni->n", quat[k], quat[k - 1]) < 0
         quat[k, flip] *= -1
 
     clips = {}
     keys = [float(np.float32(x)) for x in (times - times[0]) * fps]
-    for g, name in enumerate(names):
+    for n, j in enumerate(moving):
         tracks = {
-            "position": mc.anim.AnimationTrack("position", "vector3", list(keys), pos[:, g].tolist()),
-            "quaternion": mc.anim.AnimationTrack("quaternion", "quaternion", list(keys), quat[:, g].tolist()),
+            "position": mc.anim.AnimationTrack("position", "vector3", list(keys), pos[:, n].tolist()),
+            "quaternion": mc.anim.AnimationTrack("quaternion", "quaternion", list(keys), quat[:, n].tolist()),
         }
-        clips[Path_(("pin_nh", "robot", name))] = mc.anim.AnimationClip(tracks=tracks, fps=fps)
+        clips[Path_(("pin_nh", "robot", joint_nodes[j]))] = mc.anim.AnimationClip(tracks=tracks, fps=fps)
 
     # ground trace of the contacts and the ground plane under the whole path
-    pts = [pos.reshape(-1, 3)]
+    pts = [origins.reshape(-1, 3)]
     trace_info = []
     if traces and system is not None and system.constraints:
         tr = _contact_traces(system, Q)
@@ -429,7 +437,8 @@ def playback_html(robot_or_system, traj, fps=30, geometry="visual", title=None, 
         commands=script_json(blobs),
         boot=_BOOT_JS,
     )
-    info = dict(frames=int(len(times)), duration_s=duration, meshes=len(meshes.table), geometry=geometry)
+    info = dict(frames=int(len(times)), duration_s=duration, meshes=len(meshes.table), geometry=geometry,
+                animated_joints=len(moving))
     return page.encode("utf-8"), info
 
 
@@ -739,6 +748,12 @@ _BOOT_JS = r"""
     play: function () { anim.play(); },
     pause: function () { anim.pause(); },
     time: function () { return anim.time; },
+    placement: function (path) {  // 4x4 (column-major) of a scene node in the z-up world frame
+      viewer.scene.updateMatrixWorld(true);
+      var o = viewer.scene_tree.find(path).object;
+      var m = new MeshCat.THREE.Matrix4().copy(viewer.scene.matrixWorld).invert().multiply(o.matrixWorld);
+      return Array.prototype.slice.call(m.elements);
+    },
     showRobot: function (flag) {
       viewer.scene_tree.find(["pin_nh", "robot"]).object.visible = !!flag;
       viewer.render();

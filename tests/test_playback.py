@@ -18,7 +18,7 @@ import pin_nh
 from pin_nh import cli
 from pin_nh.errors import InputError
 from pin_nh.playback import (HeadlessChromium, find_chromium, frame_times, playback_html, resample,
-                             viewer_js_path, write_playback)
+                             safe_path_name, viewer_js_path, write_playback)
 
 EVIL = "<script>alert(1)</script>"
 EVIL_FILE = "<img src=x onerror=alert(1)>.stl"
@@ -153,8 +153,15 @@ def _evil_robot(tmp_path):
   <link name={quoteattr(EVIL + "_base")}>
     <inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>
     <visual><geometry><box size="0.3 0.2 0.1"/></geometry></visual>
+  </link>
+  <link name={quoteattr(EVIL + "_arm")}>
+    <inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>
     <visual><geometry><mesh filename={quoteattr(EVIL_FILE)}/></geometry></visual>
   </link>
+  <joint name={quoteattr(EVIL + "_joint")} type="continuous">
+    <parent link={quoteattr(EVIL + "_base")}/><child link={quoteattr(EVIL + "_arm")}/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
+  </joint>
 </robot>"""
     (tmp_path / "evil.urdf").write_text(urdf)
     return pin_nh.Robot(tmp_path / "evil.urdf", "planar")
@@ -163,7 +170,7 @@ def _evil_robot(tmp_path):
 def test_names_from_the_urdf_are_escaped(tmp_path):
     robot = _evil_robot(tmp_path)
     assert robot.name == EVIL
-    traj = SimpleNamespace(t=np.array([0.0, 1.0]), q=np.array([[0, 0, 1, 0], [1, 0, 0, 1.0]]))
+    traj = SimpleNamespace(t=np.array([0.0, 1.0]), q=np.array([[0, 0, 1, 0, 1, 0], [1, 0, 0, 1.0, 0, 1]]))
     page, info = playback_html(robot, traj, title=EVIL + " scene")
     text = page.decode("utf-8")
     assert info["meshes"] == 1
@@ -230,10 +237,10 @@ def test_page_in_headless_chromium(browser, wheel_run, tmp_path):
         " clip: pin_nh.viewer.animator.actions.map(a => a.getClip().duration),"
         " scale: pin_nh.viewer.animator.mixer.timeScale,"
         " overlay: document.getElementById('pin-nh-scene').textContent})")
-    ngeom = system.robot.geometry_model("visual").ngeoms
+    moving = {go.parentJoint for go in system.robot.geometry_model("visual").geometryObjects} - {0}
     assert facts["duration"] == pytest.approx(10.0, abs=1e-5)          # the whole run ...
     assert facts["frames"] == 301 and facts["scale"] == 1               # ... at 30 fps, real time
-    assert facts["actions"] == ngeom and all(abs(d - 10.0) < 1e-5 for d in facts["clip"])
+    assert facts["actions"] == len(moving) and all(abs(d - 10.0) < 1e-5 for d in facts["clip"])
     assert facts["title"].startswith(scene.name) and facts["overlay"] == scene.name
 
     browser.evaluate("pin_nh.seek(0)")
@@ -248,6 +255,18 @@ def test_page_in_headless_chromium(browser, wheel_run, tmp_path):
     browser.next_frames(2)
     end = browser.screenshot()
     assert browser.evaluate("document.getElementById('pin-nh-time').textContent").startswith("t = 10.00 s")
+    # what the browser draws is where Pinocchio puts each geometry at that time
+    g = system.robot.geometry_model("visual")
+    gdata, data = g.createData(), system.model.createData()
+    for t in (5.0, 10.0):
+        browser.evaluate(f"pin_nh.seek({t})")
+        pin.forwardKinematics(system.model, data, resample(system.model, traj.t, traj.q, np.array([t]))[0])
+        pin.updateGeometryPlacements(system.model, data, g, gdata)
+        for i, go in enumerate(g.geometryObjects):
+            node = ["pin_nh", "robot", f"j{go.parentJoint:03d}_{safe_path_name(system.model.names[go.parentJoint])}",
+                    f"g{i:03d}_{safe_path_name(go.name)}"]
+            shown = np.array(browser.evaluate(f"pin_nh.placement({node!r})")).reshape(4, 4).T
+            assert np.abs(shown - gdata.oMg[i].homogeneous).max() < 1e-4, (t, go.name)
     h, w = _pixels(start).shape[:2]
     assert _changed(start, no_robot) > 0.01 * h * w   # the WebGL canvas draws the robot
     assert _changed(start, end) > 0.005 * h * w       # and the robot moved
@@ -256,7 +275,7 @@ def test_page_in_headless_chromium(browser, wheel_run, tmp_path):
 
 def test_hostile_names_do_not_run_in_the_browser(browser, tmp_path):
     robot = _evil_robot(tmp_path)
-    traj = SimpleNamespace(t=np.array([0.0, 1.0]), q=np.array([[0, 0, 1, 0], [1, 0, 0, 1.0]]))
+    traj = SimpleNamespace(t=np.array([0.0, 1.0]), q=np.array([[0, 0, 1, 0, 1, 0], [1, 0, 0, 1.0, 0, 1]]))
     write_playback(tmp_path / "evil.html", robot, traj, title=EVIL)
     browser.errors.clear()
     browser.dialogs.clear()
