@@ -1,0 +1,342 @@
+"""Hard cases: inconsistent initial state, Baumgarte's stability limit, redundant and
+inconsistent contacts, singular configurations, large steps and long horizons, energy rescaling
+edge cases, and runs that diverge or are interrupted (nothing computed is lost).
+
+References are independent of the code under test: the paper's wheel's consistent velocity in
+closed form (pin_nh.references), the stability intervals of AB3 (hγ = 6/11) and RK4
+(hγ ≈ 2.785) on the negative real axis, and the exact decay rate γ of Eq. 3.
+"""
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from conftest import coaxial_base_model
+from pin_nh.constraints import RollingContact, SkateContact
+from pin_nh.dynamics import ConstrainedSystem
+from pin_nh.errors import ConstraintError
+from pin_nh.model import robots_dir
+from pin_nh.references import rolling_wheel_consistent_velocity
+from pin_nh.scene import get_scene, load_scene
+from pin_nh.simulate import simulate
+from pin_nh.trajectory import Trajectory
+
+AB3_LIMIT = 6.0 / 11.0
+RK4_LIMIT = 2.785293563405282   # real root of 1 + z + z²/2 + z³/6 + z⁴/24 = 1 on z < 0
+
+
+@pytest.fixture(scope="module")
+def wheel():
+    return get_scene("rolling_wheel")
+
+
+def finite(traj):
+    return all(np.all(np.isfinite(a)) for a in traj.arrays().values())
+
+
+# --- 1. inconsistent initial state ---------------------------------------------------------
+
+def test_rk4_limit_constant():
+    z = -RK4_LIMIT
+    assert abs(1 + z + z ** 2 / 2 + z ** 3 / 6 + z ** 4 / 24) - 1 < 1e-12
+
+
+@pytest.mark.parametrize("metric", ["mass", "euclidean"])
+def test_velocity_correction_repairs_the_papers_initial_state(wheel, metric):
+    traj = wheel.run(T=1.0, metric=metric)
+    ic = traj.summary["counters"]["initial_correction"]
+    assert ic["residual_before"] == pytest.approx(1.0)          # |θ̇0| with ẋ = ẏ = 0
+    assert ic["residual_after"] <= 1e-14
+    assert traj.constraint_residual[1] <= 1e-14                 # and after the first step
+    assert traj.summary["max_constraint_residual_after_start"] <= 1e-14
+    v_ref = rolling_wheel_consistent_velocity()                 # closed form, M = I
+    dv = v_ref - wheel.v0
+    assert np.allclose(ic["impulse"], dv, atol=1e-15)           # M dv with M = I (both metrics)
+    assert ic["velocity_change_norm"] == pytest.approx(np.linalg.norm(dv), rel=1e-14)
+    assert ic["kinetic_energy_change"] == pytest.approx(0.5 * v_ref @ v_ref - 0.5 * wheel.v0 @ wheel.v0, rel=1e-14)
+    assert ic["kinetic_energy_change"] == pytest.approx(-0.25, rel=1e-14)
+
+
+def test_initial_correction_metrics_differ_when_M_is_not_identity():
+    """Mass metric: the least-kinetic-energy impulse, T drops by ½ dvᵀ M dv (Pythagoras in M);
+    the Euclidean projection changes T by some other amount, possibly upwards."""
+    sc = get_scene("chaplygin_sleigh")
+    system = sc.system()
+    v_bad = np.array([-0.8, 0.6, 0.5])                          # sideways slip at the blade
+    out = {}
+    for metric in ("mass", "euclidean"):
+        traj = simulate(system, sc.q0, v_bad, T=0.01, dt=0.001, integrator="rk4", metric=metric)
+        ic = traj.summary["counters"]["initial_correction"]
+        assert ic["residual_before"] > 0.1 and ic["residual_after"] <= 1e-15
+        out[metric] = ic
+    M = pin.crba(system.model, system.data, sc.q0)
+    dv = np.linalg.solve(M, out["mass"]["impulse"])             # impulse = M dv
+    assert np.linalg.norm(dv) == pytest.approx(out["mass"]["velocity_change_norm"], rel=1e-12)
+    assert out["mass"]["kinetic_energy_change"] == pytest.approx(-0.5 * dv @ M @ dv, rel=1e-12)
+    assert out["mass"]["kinetic_energy_change"] < 0
+    assert out["euclidean"]["kinetic_energy_change"] != pytest.approx(out["mass"]["kinetic_energy_change"], rel=1e-3)
+
+
+@pytest.mark.parametrize("gamma", [1.0, 5.0, 10.0])
+def test_baumgarte_violation_decays_at_rate_gamma(wheel, gamma):
+    traj = wheel.run(T=10.0 / gamma, stabilizer="baumgarte", gamma=gamma)
+    r, t = traj.constraint_residual, traj.t
+    keep = r > 1e-3 * r[0]            # three decades, above the truncation-error floor
+    assert keep.sum() > 50 and t[keep][-1] > 6.5 / gamma
+    rate = -np.polyfit(t[keep], np.log(r[keep]), 1)[0]
+    assert rate == pytest.approx(gamma, rel=1e-3)
+
+
+# --- 2. Baumgarte stability limit ------------------------------------------------------------
+
+def _baumgarte_bounded(system, sc, integrator, h, gamma, steps=600):
+    """Bounded: no divergence and the violation over the last third below the initial one."""
+    traj = simulate(system, sc.q0, sc.v0, T=steps * h, dt=h, integrator=integrator,
+                    stabilizer="baumgarte", gamma=gamma)
+    r = traj.constraint_residual
+    assert finite(traj)
+    return traj.status == "ok" and len(r) == steps + 1 and r[2 * steps // 3:].max() < r[0]
+
+
+@pytest.mark.parametrize("integrator,limit", [("ab3", AB3_LIMIT), ("rk4", RK4_LIMIT)])
+def test_baumgarte_boundary_matches_real_axis_limit_on_straight_wheel(wheel, integrator, limit):
+    """Rolling straight (no steering torque, φ̇ = 0) the violation obeys Φ̇ = -γΦ alone: the
+    boundary is the method's real stability limit, ±10 %."""
+    straight = ConstrainedSystem(wheel.robot, wheel.constraints,
+                                 forces=lambda t, q, v: np.array([0.0, 0.0, 0.0, 2.0 * math.cos(t)]))
+    gamma = 5.0
+    assert _baumgarte_bounded(straight, wheel, integrator, 0.9 * limit / gamma, gamma)
+    assert not _baumgarte_bounded(straight, wheel, integrator, 1.1 * limit / gamma, gamma)
+
+
+def test_baumgarte_boundary_on_the_papers_wheel(wheel):
+    """With steering (φ̇ up to 2 rad/s) the error also turns at the heading rate; for γ ≫ φ̇
+    AB3's boundary is still 6/11 within 10 %."""
+    system = wheel.system()
+    gamma = 20.0
+    assert _baumgarte_bounded(system, wheel, "ab3", 0.9 * AB3_LIMIT / gamma, gamma)
+    assert not _baumgarte_bounded(system, wheel, "ab3", 1.1 * AB3_LIMIT / gamma, gamma)
+
+
+@pytest.mark.parametrize("integrator", ["ab3", "rk4"])
+@pytest.mark.parametrize("h", [0.02, 0.2, 0.4])
+def test_velocity_correction_bounded_where_baumgarte_is_not(wheel, integrator, h):
+    traj = wheel.run(T=200 * h, dt=h, integrator=integrator)
+    assert traj.status == "ok" and finite(traj)
+    assert traj.summary["max_constraint_residual_after_start"] <= 1e-14
+
+
+# --- 3. redundant and inconsistent constraints ----------------------------------------------
+
+def _redundant_cases():
+    rob = coaxial_base_model()
+    coax = ConstrainedSystem(rob, [RollingContact(rob, "left", 0.1), RollingContact(rob, "right", 0.1)],
+                             forces=lambda t, q, v: np.array([0.0, 0.0, 0.0, 0.1, 0.12]))
+    yield "coaxial", coax, pin.neutral(rob.model), np.array([0.3, 0.2, 0.1, 0.0, 0.0]), 4, 3
+    for name, rows, rank in (("diff_drive", 6, 5), ("tiago_base", 4, 3), ("car", 8, 6)):
+        sc = get_scene(name)
+        yield name, sc.system(), sc.q0, sc.v0, rows, rank
+    sc = load_scene(robots_dir() / "car" / "car_bad_steering.toml")
+    yield "car_bad_steering", sc.system(), sc.q0, sc.v0, 8, 7
+
+
+@pytest.mark.parametrize("case", list(_redundant_cases()), ids=lambda c: c[0])
+def test_redundant_and_inconsistent_contacts(case):
+    name, system, q0, v0, rows, rank = case
+    traj = simulate(system, q0, v0, T=1.0, dt=0.01)
+    assert traj.status == "ok" and finite(traj)
+    s = traj.summary
+    assert (s["constraint_rows"], s["constraint_rank"]) == (rows, rank)
+    assert s["max_constraint_residual_after_start"] <= 1e-13
+    lam = system.multipliers()
+    assert lam.shape == (rows,) and np.all(np.isfinite(lam))
+    B, _ = system.evaluate(traj.t[-1], traj.q[-1])
+    assert np.linalg.matrix_rank(B, tol=1e-10 * np.linalg.norm(B, 2)) == rank
+    if rank == system.nv:            # no motion compatible with the contacts
+        assert np.abs(traj.v[1:]).max() <= 1e-12 and s["warnings"]
+
+
+# --- 4. singular configurations -------------------------------------------------------------
+
+def test_disk_falling_flat_stops_naming_time_and_condition_number(tmp_path):
+    """From rest the disk falls towards flat, where M (heading and spin axes aligned) becomes
+    singular: cond(M) ~ 1/(π/2 - lean)². The run stops at the threshold, with a diagnostic."""
+    sc = get_scene("rolling_disk")
+    lean = sc.robot.q_slice("lean").start
+    traj = simulate(sc.system(), sc.q0, np.zeros(5), T=5.0, dt=0.001, integrator="rk4", max_condition=1e6)
+    assert traj.status == "diverged"
+    assert "ill-conditioned at t = " in traj.message and "cond(M) = " in traj.message
+    cond = traj.summary["condition"]
+    assert cond["stopped_on"]["matrix"] == "M" and cond["stopped_on"]["value"] > 1e6
+    assert cond["M"]["max"] <= 1e6 and cond["M"]["min"] >= 1.0
+    t_stop = float(traj.message.split("t = ")[1].split()[0])
+    assert t_stop == pytest.approx(traj.t[-1], abs=2e-3) and t_stop < 5.0
+    assert 1.4 < abs(traj.q[-1, lean]) < math.pi / 2          # just before flat
+    assert finite(traj) and traj.summary["max_constraint_residual_after_start"] <= 1e-13
+    traj.save(tmp_path)
+    back = Trajectory.load(tmp_path)
+    assert back.status == "diverged" and back.summary["condition"]["stopped_on"]["matrix"] == "M"
+
+
+def test_disk_slowing_spin_continues_with_conditions_recorded():
+    """With some spin the disk leans further and recovers: cond(M) grows but stays moderate."""
+    sc = get_scene("rolling_disk")
+    v0 = np.zeros(5)
+    v0[sc.robot.v_slice("spin")] = 2.0
+    v0[sc.robot.v_slice("x")] = 0.3 * 2.0
+    traj = simulate(sc.system(), sc.q0, v0, T=3.0, dt=0.002, integrator="rk4")
+    assert traj.status == "ok" and finite(traj)
+    cond = traj.summary["condition"]
+    assert 1.0 <= cond["M"]["min"] < cond["M"]["max"] < 1e6
+    assert 1.0 <= cond["B_Minv_Bt"]["min"] <= cond["B_Minv_Bt"]["max"] < 1e3
+    assert traj.summary["max_constraint_residual_after_start"] <= 1e-13
+
+
+def test_disk_starting_flat_is_a_clear_error():
+    sc = get_scene("rolling_disk")
+    q0 = sc.q0.copy()
+    q0[sc.robot.q_slice("lean")] = math.pi / 2
+    with pytest.raises(ConstraintError, match="lies flat"):
+        simulate(sc.system(), q0, np.zeros(5), T=1.0, dt=0.01)
+
+
+# --- 5. large steps and long horizons -------------------------------------------------------
+
+@pytest.mark.parametrize("name,integrator", [("rolling_wheel", "ab3"), ("rolling_wheel", "rk4"),
+                                             ("rolling_disk", "rk4")])
+def test_large_step(name, integrator):
+    sc = get_scene(name)
+    drift = {}
+    for energy in (False, True):
+        traj = sc.run(dt=0.1, T=20.0, integrator=integrator, energy=energy)
+        assert traj.status == "ok" and finite(traj)
+        assert traj.summary["max_constraint_residual_after_start"] <= 1e-14
+        drift[energy] = traj.summary["max_energy_error"] / max(1.0, abs(traj.summary["H0"]))
+    assert drift[True] <= 1e-13 < drift[False]
+
+
+def test_ab3_large_step_on_the_disk_is_reported_as_diverged():
+    """h = 0.1 puts the disk's fast modes (spin ≈ 7 rad/s) beyond AB3's stability region."""
+    traj = get_scene("rolling_disk").run(dt=0.1, T=20.0, integrator="ab3")
+    assert traj.status == "diverged" and "at t = " in traj.message and finite(traj)
+
+
+@pytest.mark.parametrize("name", ["chaplygin_sleigh", "rolling_disk"])
+def test_long_horizon_save_every_bounds_memory(name):
+    sc = get_scene(name)
+    steps, K = 20000, 500
+    traj = sc.run(dt=0.002, T=steps * 0.002, integrator="ab3", save_every=K)
+    assert traj.status == "ok" and finite(traj)
+    assert traj.summary["steps"] == steps and len(traj) == steps // K + 1
+    assert np.allclose(np.diff(traj.t), K * 0.002, rtol=1e-12)
+    assert traj.summary["max_constraint_residual_after_start"] <= 1e-14
+
+
+# --- 6. energy rescaling edge cases ---------------------------------------------------------
+
+def test_energy_rescaling_at_rest(wheel):
+    free = ConstrainedSystem(wheel.robot, wheel.constraints)     # no torques: stays at rest
+    traj = simulate(free, wheel.q0, np.zeros(4), T=1.0, dt=0.01, energy=True)
+    c = traj.summary["counters"]
+    assert traj.status == "ok" and finite(traj)
+    assert c["rescale_skipped_at_rest"] == 100 and c["rescalings"] == 0
+    assert np.all(traj.v == 0.0)
+    driven = simulate(wheel.system(), wheel.q0, np.zeros(4), T=1.0, dt=0.01, energy=True)
+    assert driven.status == "ok" and finite(driven)
+    assert driven.summary["max_energy_error"] <= 1e-13
+    assert driven.summary["max_constraint_residual_after_start"] <= 1e-14
+
+
+def test_energy_rescaling_target_below_potential():
+    """Explicit Euler lets the falling disk climb above its start: H0 + W < U there; those
+    steps are skipped and counted, never a NaN."""
+    sc = get_scene("rolling_disk")
+    traj = simulate(sc.system(), sc.q0, np.zeros(5), T=10.0, dt=0.02, integrator="euler", energy=True,
+                    max_condition=math.inf)
+    c = traj.summary["counters"]
+    assert traj.status == "ok" and finite(traj)
+    assert c["rescale_skipped_below_potential"] > 0
+    assert c["rescalings"] + c["rescale_skipped_below_potential"] + c["rescale_skipped_at_rest"] == 500
+    assert traj.summary["max_constraint_residual_after_start"] <= 1e-13
+
+
+def _belt_system():
+    sc = get_scene("chaplygin_sleigh")
+    belt = SkateContact(sc.robot, "blade", (1.0, 0.0, 0.0),
+                        ground_velocity=lambda t: (0.0, 0.5 * math.cos(t)),
+                        ground_acceleration=lambda t: (0.0, -0.5 * math.sin(t)))
+    return sc, ConstrainedSystem(sc.robot, [belt])
+
+
+@pytest.mark.parametrize("start", ["moving", "rest"])
+def test_energy_rescaling_with_a_moving_belt(start):
+    """Rheonomic skate (c = -nᵀ v_belt(t) ≠ 0): the belt does work on the sleigh, H = H0 + W."""
+    sc, system = _belt_system()
+    assert system.rheonomic
+    v0 = sc.v0 if start == "moving" else np.zeros(3)
+    plain = simulate(system, sc.q0, v0, T=5.0, dt=0.005, integrator="rk4")
+    resc = simulate(system, sc.q0, v0, T=5.0, dt=0.005, integrator="rk4", energy=True)
+    for traj in (plain, resc):
+        assert traj.status == "ok" and finite(traj)
+        assert traj.summary["max_constraint_residual_after_start"] <= 1e-14
+    ic = resc.summary["counters"]["initial_correction"]
+    assert ic["residual_before"] == pytest.approx(0.5)             # belt at 0.5 m/s across the blade
+    assert ic["residual_after"] <= 1e-15
+    assert np.ptp(plain.work) > 0.01                              # the belt does work
+    assert plain.summary["max_energy_error"] < 1e-6               # W tracks it (RK4, small h)
+    c = resc.summary["counters"]
+    assert c["rescalings"] + c["rescale_skipped_at_rest"] + c["rescale_skipped_below_potential"] == 1000
+    assert resc.summary["max_energy_error"] <= 1e-13
+
+
+# --- nothing lost: divergence, interruption, reproducibility ---------------------------------
+
+def test_diverged_run_keeps_a_complete_loadable_trajectory(wheel, tmp_path):
+    traj = wheel.run(stabilizer="baumgarte", gamma=5.0, dt=1.5 * AB3_LIMIT / 5.0, T=200.0)
+    assert traj.status == "diverged"
+    assert "at t = " in traj.message
+    assert finite(traj) and len(traj) > 10
+    traj.save(tmp_path)
+    back = Trajectory.load(tmp_path)
+    assert back.status == "diverged" and back.message == traj.message
+    assert back.summary["message"] == traj.message
+    for k, a in traj.arrays().items():
+        assert np.array_equal(a, getattr(back, k))
+
+
+def test_identical_runs_give_identical_files(wheel, tmp_path):
+    for d in ("a", "b"):
+        wheel.run(T=2.0).save(tmp_path / d)
+    a = (tmp_path / "a" / "trajectory.npz").read_bytes()
+    assert a == (tmp_path / "b" / "trajectory.npz").read_bytes()
+
+
+def _start_cli(out, cwd):
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    return subprocess.Popen([sys.executable, "-m", "pin_nh", "run", "rolling_wheel", "--T", "100000",
+                             "--dt", "0.01", "--save-every", "10", "--quiet", "--out", str(out)],
+                            cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_interrupted_cli_run_writes_a_complete_trajectory(sig, tmp_path):
+    out = tmp_path / "out"
+    p = _start_cli(out, tmp_path)
+    time.sleep(4.0)                   # past start-up (imports, scene), into the run
+    assert p.poll() is None, p.communicate()
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 1, err
+    traj = Trajectory.load(out)
+    assert traj.status == "interrupted" and "interrupted at t = " in traj.message
+    assert len(traj) > 2 and finite(traj)
+    assert np.all(np.diff(traj.t) > 0) and traj.summary["saved_states"] == len(traj)
+    assert traj.summary["max_constraint_residual_after_start"] <= 1e-13
+    assert not [f for f in os.listdir(out) if f.startswith(".")]    # no temporary files left
