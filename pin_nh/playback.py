@@ -31,7 +31,7 @@ viewer's scene tree shows them as HTML). The output is byte-identical for equal 
 ids are counters, not random UUIDs, and floats are packed in single precision.
 
 The page exposes ``window.pin_nh = {duration, t0, fps, frames, scene, seek(t), play(), pause(),
-time(), placement(path), showRobot(flag)}`` so that tests (and users' scripts) can drive it deterministically.
+time(), placement(path), project(points), showRobot(flag)}`` so that tests (and users' scripts) can drive it deterministically.
 
 :func:`browser_screenshots` opens a written page in headless Chromium through the DevTools
 protocol over a pipe (``--remote-debugging-pipe``: no port is opened) and returns PNG
@@ -406,16 +406,16 @@ def playback_html(robot_or_system, traj, fps=30, geometry="visual", title=None, 
     M[:3, 3] = [center[0], center[1], -0.5 * GROUND_THICKNESS - 1e-3]
     commands.append(mc.cmd.SetTransform(M, gpath).lower())
 
-    # camera: orbit centre at the middle of the path, looking from the south-west and above
-    dist = 1.3 * radius / math.tan(math.radians(CAMERA_FOV_DEG / 2))
-    d = np.array([-0.55, -0.65, 0.52])
-    d *= dist / np.linalg.norm(d)
-    M = np.eye(4)
-    M[:3, 3] = [center[0], center[1], max(center[2], 0.0)]
-    commands.append(mc.cmd.SetTransform(M, Path_(("Cameras", "default"))).lower())
+    # camera: orbit centre at the middle of the path, looking from the south-west and above.
+    # meshcat's camera frame is three.js's y-up world (its "rotated" node undoes the scene's
+    # z-up rotation): a z-up point (x, y, z) is (x, z, -y) there; the orbit target is set by
+    # the page script (OrbitControls aims at a world point, not at the camera node's origin).
+    dist = 1.05 * radius / math.tan(math.radians(CAMERA_FOV_DEG / 2))
+    d = np.array([-0.45, -0.55, 0.75])
+    target = np.array([center[0], center[1], max(center[2], 0.0)])
+    eye = target + d * dist / np.linalg.norm(d)
     cam = Path_(("Cameras", "default", "rotated", "<object>"))
-    # the camera's parent frame is y-up (rotated +90 deg about x): world (x, y, z) -> (x, z, -y)
-    commands.append(mc.cmd.SetProperty("position", [float(d[0]), float(d[2]), float(-d[1])], cam).lower())
+    commands.append(mc.cmd.SetProperty("position", [float(eye[0]), float(eye[2]), float(-eye[1])], cam).lower())
     commands.append(mc.cmd.SetProperty("far", float(max(100.0, 10 * (dist + radius))), cam).lower())
 
     anim = mc.anim.Animation(clips=clips, default_framerate=fps)
@@ -426,7 +426,8 @@ def playback_html(robot_or_system, traj, fps=30, geometry="visual", title=None, 
              for c in commands]
     config = {"scene": scene, "robot": robot.name, "t0": float(times[0]), "duration": duration,
               "fps": float(fps), "frames": int(len(times)), "speed": float(speed),
-              "status": str(getattr(traj, "status", "ok")), "traces": trace_info}
+              "status": str(getattr(traj, "status", "ok")), "traces": trace_info,
+              "target": [float(target[0]), float(target[2]), float(-target[1])]}
     page = _PAGE.format(
         title=html.escape(f"{scene} · pin_nh playback"),
         scene=html.escape(scene),
@@ -732,6 +733,8 @@ _BOOT_JS = r"""
     handle(cmd);
   };
   commands.forEach(function (c) { viewer.handle_command_bytearray(bytes(c)); });
+  viewer.controls.target.set(cfg.target[0], cfg.target[1], cfg.target[2]);
+  viewer.controls.update();
   var anim = viewer.animator;
   anim.mixer.timeScale = cfg.speed;
   var label = document.getElementById("pin-nh-time");
@@ -753,6 +756,15 @@ _BOOT_JS = r"""
       var o = viewer.scene_tree.find(path).object;
       var m = new MeshCat.THREE.Matrix4().copy(viewer.scene.matrixWorld).invert().multiply(o.matrixWorld);
       return Array.prototype.slice.call(m.elements);
+    },
+    project: function (points) {  // z-up world points -> normalized device coordinates now
+      viewer.scene.updateMatrixWorld(true);
+      viewer.camera.updateMatrixWorld(true);
+      return points.map(function (p) {
+        var v = new MeshCat.THREE.Vector3(p[0], p[1], p[2]).applyMatrix4(viewer.scene.matrixWorld);
+        v.project(viewer.camera);
+        return [v.x, v.y, v.z];
+      });
     },
     showRobot: function (flag) {
       viewer.scene_tree.find(["pin_nh", "robot"]).object.visible = !!flag;

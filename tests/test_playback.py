@@ -17,6 +17,7 @@ import pytest
 import pin_nh
 from pin_nh import cli
 from pin_nh.errors import InputError
+from pin_nh.plots import contact_traces
 from pin_nh.playback import (HeadlessChromium, find_chromium, frame_times, playback_html, resample,
                              safe_path_name, viewer_js_path, write_playback)
 
@@ -246,6 +247,10 @@ def test_page_in_headless_chromium(browser, wheel_run, tmp_path):
     browser.evaluate("pin_nh.seek(0)")
     browser.next_frames(2)
     start = browser.screenshot()
+    # the camera frames the whole path at start: every contact point of the run is on screen
+    trace = np.concatenate(list(contact_traces(system, traj).values()))[::10]
+    ndc = np.array(browser.evaluate(f"pin_nh.project({trace.tolist()!r})"))
+    assert np.abs(ndc[:, :2]).max() < 0.95 and (np.abs(ndc[:, 2]) < 1).all()
     assert browser.evaluate("document.getElementById('pin-nh-time').textContent").startswith("t = 0.00 s")
     browser.evaluate("pin_nh.showRobot(false)")
     browser.next_frames(2)
@@ -258,7 +263,7 @@ def test_page_in_headless_chromium(browser, wheel_run, tmp_path):
     # what the browser draws is where Pinocchio puts each geometry at that time
     g = system.robot.geometry_model("visual")
     gdata, data = g.createData(), system.model.createData()
-    for t in (5.0, 10.0):
+    for t in (0.0, 5.0, 10.0):
         browser.evaluate(f"pin_nh.seek({t})")
         pin.forwardKinematics(system.model, data, resample(system.model, traj.t, traj.q, np.array([t]))[0])
         pin.updateGeometryPlacements(system.model, data, g, gdata)
