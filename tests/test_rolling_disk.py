@@ -61,9 +61,28 @@ def test_urdf_is_a_thin_disk():
     assert inertia["iyy"] == pytest.approx(m * r * r / 2, rel=1e-12)   # axle = y
 
 
+def closed_form_B(q):
+    """Rolling in these coordinates: ẋ - r θ̇ cos ψ = 0, ẏ - r θ̇ sin ψ = 0 (rows in world x, y)."""
+    B = np.zeros((2, 5))
+    B[0, X] = B[1, Y] = 1.0
+    B[0, THETA] = -R * math.cos(q[PSI])
+    B[1, THETA] = -R * math.sin(q[PSI])
+    return B
+
+
+def same_constraint(B, Bc):
+    """T with B = T Bc (T invertible): B and the closed form describe the same constraint,
+    whatever basis of rows the contact uses."""
+    T = B @ np.linalg.pinv(Bc)
+    np.testing.assert_allclose(T @ Bc, B, atol=1e-14)
+    assert abs(np.linalg.det(T)) > 1e-6
+    return T
+
+
 def test_contact_point_is_on_the_ground_below_the_coordinates(scene):
     """For every lean, the rolling contact's point is (x, y, 0), the centre is r above it
-    along the tilted up axis, and B is the upright wheel's [I2, 0, 0, -r (cos ψ, sin ψ)]."""
+    along the tilted up axis, and B spans the rows of the upright wheel's
+    [I2, 0, 0, -r (cos ψ, sin ψ)]: the contact point moves like an upright wheel's."""
     robot = scene.robot
     con = next(c for c in scene.constraints if isinstance(c, RollingContact))
     system = scene.system()
@@ -76,11 +95,7 @@ def test_contact_point_is_on_the_ground_below_the_coordinates(scene):
         np.testing.assert_allclose(con.point(model, data), [q[X], q[Y], 0.0], atol=1e-14)
         np.testing.assert_allclose(data.oMi[jid].translation, centre(q), atol=1e-14)
         B, c = system.evaluate(0.0, q)
-        expected = np.zeros((2, 5))
-        expected[0, X] = expected[1, Y] = 1.0
-        expected[0, THETA] = -R * math.cos(q[PSI])
-        expected[1, THETA] = -R * math.sin(q[PSI])
-        np.testing.assert_allclose(B, expected, atol=1e-14)
+        same_constraint(np.array(B), closed_form_B(q))
         assert not np.any(c)
 
 
@@ -94,7 +109,8 @@ def test_flat_disk_is_reported(scene):
 def test_drift_matches_central_difference_along_the_flow(scene):
     """Ḃ v of the disk's rolling contact (leaning, spinning, turning, lean changing) equals
     d/ds [B(q ⊕ s v) (v + s a)] - B a at s = 0 (central difference, ε = 1e-5), and the closed
-    form r ψ̇ θ̇ (sin ψ, -cos ψ)."""
+    form r ψ̇ θ̇ (sin ψ, -cos ψ) of the world-axes rows, mapped to the contact's rows (B = T Bc
+    gives Ḃ v = T Ḃc v + Ṫ Bc v, and Bc v = 0 on the constraint)."""
     system = scene.system()
     model = scene.robot.model
     rng = np.random.default_rng(11)
@@ -112,8 +128,12 @@ def test_drift_matches_central_difference_along_the_flow(scene):
         fd = (g(eps) - g(-eps)) / (2 * eps) - B0 @ a
         scale = 1.0 + np.abs(drift).max()
         np.testing.assert_allclose(drift, fd, atol=1e-8 * scale)
+        T = same_constraint(B0, closed_form_B(q))
+        v[X] = R * v[THETA] * math.cos(q[PSI])       # a velocity on the constraint
+        v[Y] = R * v[THETA] * math.sin(q[PSI])
+        _, _, drift = system.evaluate(0.0, q, v, drift=True)
         closed = R * v[PSI] * v[THETA] * np.array([math.sin(q[PSI]), -math.cos(q[PSI])])
-        np.testing.assert_allclose(drift, closed, atol=1e-13 * scale)
+        np.testing.assert_allclose(drift, T @ closed, atol=1e-13 * scale)
 
 
 def test_builtin_scene_is_the_reference_steady_circle(scene):
