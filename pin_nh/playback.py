@@ -532,12 +532,16 @@ class HeadlessChromium:
                 os.close(fd)
         self._w, self._r = cmd_w, res_r
         self.width, self.height = int(width), int(height)
-        target = self.send("Target.createTarget", {"url": "about:blank"})["targetId"]
-        self.session = self.send("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
-        for method in ("Runtime.enable", "Page.enable", "Log.enable", "Network.enable"):
-            self.send(method, session=True)
-        self.send("Emulation.setDeviceMetricsOverride", {"width": self.width, "height": self.height,
-                                                          "deviceScaleFactor": 1, "mobile": False}, session=True)
+        try:
+            target = self.send("Target.createTarget", {"url": "about:blank"})["targetId"]
+            self.session = self.send("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
+            for method in ("Runtime.enable", "Page.enable", "Log.enable", "Network.enable"):
+                self.send(method, session=True)
+            self.send("Emulation.setDeviceMetricsOverride", {"width": self.width, "height": self.height,
+                                                              "deviceScaleFactor": 1, "mobile": False}, session=True)
+        except BaseException:
+            self.close()
+            raise
 
     # protocol
     def _read_message(self, deadline):

@@ -149,11 +149,13 @@ def _binary_stl(path):
 def _evil_robot(tmp_path):
     from xml.sax.saxutils import quoteattr
     _binary_stl(tmp_path / EVIL_FILE)
+    (tmp_path / (EVIL.replace("/", "_") + ".obj")).write_text("v 0 0 0.2\nv 0.2 0 0.2\nv 0 0.2 0.2\nf 1 2 3\n")
     urdf = f"""<?xml version="1.0"?>
 <robot name={quoteattr(EVIL)}>
   <link name={quoteattr(EVIL + "_base")}>
     <inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>
     <visual><geometry><box size="0.3 0.2 0.1"/></geometry></visual>
+    <visual><geometry><mesh filename={quoteattr(EVIL.replace("/", "_") + ".obj")}/></geometry></visual>
   </link>
   <link name={quoteattr(EVIL + "_arm")}>
     <inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>
@@ -174,7 +176,7 @@ def test_names_from_the_urdf_are_escaped(tmp_path):
     traj = SimpleNamespace(t=np.array([0.0, 1.0]), q=np.array([[0, 0, 1, 0, 1, 0], [1, 0, 0, 1.0, 0, 1]]))
     page, info = playback_html(robot, traj, title=EVIL + " scene")
     text = page.decode("utf-8")
-    assert info["meshes"] == 1
+    assert info["meshes"] == 2  # the STL and the OBJ
     for raw in (EVIL, "<img", "</script>alert", "onerror=alert(1)>"):
         assert raw not in text.replace("</script>\n<script", ""), raw
     assert "&lt;script&gt;alert(1)&lt;/script&gt; scene · pin_nh playback</title>" in text
