@@ -29,6 +29,7 @@ LWA = pin.LOCAL_WORLD_ALIGNED
 _AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
 
 
+
 def joint_axis(joint_model) -> np.ndarray:
     """Rotation axis (in the joint frame) of a revolute joint, bounded or continuous."""
     short = joint_model.shortname()
@@ -46,14 +47,29 @@ def _cross(a, b):
 
 
 class Constraint:
-    """Base class: ``rows`` rows of B v + c = 0 (Eq. 15)."""
+    """Base class: ``rows`` rows of B v + c = 0 (Eq. 15).
+
+    Evaluation is split so that B (which depends on q only) can be reused for the drift at a
+    new velocity: :meth:`fill_B` after the kinematics of q (placements, joint Jacobians), then
+    :meth:`fill_drift` after the kinematics of (q, v) with zero joint acceleration. A
+    constraint may keep, between the two calls at the same q, what fill_B computed.
+    """
 
     rows = 0
     name = "constraint"
     rheonomic = False  # True when c(q, t) is not identically zero
 
-    def fill(self, model, data, q, v, t, B, c, drift=None):  # pragma: no cover - interface
+    def fill_B(self, model, data, q, t, B, c):  # pragma: no cover - interface
         raise NotImplementedError
+
+    def fill_drift(self, model, data, q, v, t, drift):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def fill(self, model, data, q, v, t, B, c, drift=None):
+        """B, c and (if ``drift`` is given) Ḃ v + ċ in one call."""
+        self.fill_B(model, data, q, t, B, c)
+        if drift is not None:
+            self.fill_drift(model, data, q, v, t, drift)
 
     def describe(self) -> str:
         return self.name
@@ -67,75 +83,85 @@ class RollingContact(Constraint):
     """A wheel rolling without slipping on the ground plane z = 0.
 
     The wheel is the body of a revolute joint; its axle is the joint axis and its centre the
-    joint frame's origin. The geometric contact point is p = C + r d, with d the unit vector
-    in the wheel plane pointing most steeply down,
-    d = -(e_z - (e_z·a) a) / |e_z - (e_z·a) a|,  a the axle in world axes.
-    The material point of the wheel at p has zero velocity along the world x and y axes
-    (rolling and no side-slip), two rows:  [e_x e_y]ᵀ (v_C + ω × r d) = 0.
+    joint frame's origin. With a the axle in world axes (the angular part of the wheel joint's
+    own Jacobian column), the geometric contact point is p = C + r d with d the unit vector in
+    the wheel plane pointing most steeply down,
+    d = -(e_z - (e_z·a) a) / |e_z - (e_z·a) a|.
+    The material point of the wheel at p has zero velocity along the two ground-tangent
+    directions of the wheel: forward t₁ = (a_y, -a_x, 0)/n (rolling) and lateral
+    t₂ = (a_x, a_y, 0)/n (no side-slip), n = |(a_x, a_y)|. Two rows:
+    tᵢᵀ (v_C + ω × s) = 0 with s = r d. Rows in the wheel's own directions make the lateral
+    rows of coaxial wheels identical at every heading, so the redundancy has a fixed
+    structure; their multipliers are the driving and the side forces.
 
     The contact point moves over the wheel as it turns and steers, so the drift is not the
-    acceleration of a material point: d/dt (v_C + ω × s) = a_C + α × s + ω × ṡ with
-    s = r d and ṡ = r ḋ, ḋ from ȧ = ω × a. (A material point would give ω × (ω × s) instead
-    of ω × ṡ; for an upright wheel ḋ = 0.)
+    acceleration of a material point:
+    d/dt [tᵢᵀ (v_C + ω × s)] = tᵢᵀ (a_C + α × s + ω × ṡ) + ṫᵢᵀ (v_C + ω × s), with ṡ = r ḋ and
+    ṫᵢ from ȧ = ω × a (a material point would give ω × (ω × s) instead of ω × ṡ).
     """
 
     rows = 2
 
     def __init__(self, robot, joint: str, radius: float):
-        if not (isinstance(radius, (int, float)) and math.isfinite(radius) and radius > 0):
+        if isinstance(radius, bool) or not (isinstance(radius, (int, float)) and math.isfinite(radius) and radius > 0):
             raise ModelError(f"rolling contact on {joint!r}: radius must be a positive number, got {radius!r}")
         self.joint = joint
         self.radius = float(radius)
         self.jid = robot.joint_id(joint)
-        self.axis = joint_axis(robot.model.joints[self.jid])
+        jm = robot.model.joints[self.jid]
+        joint_axis(jm)                        # a revolute joint, or a clear error
+        self.iv = jm.idx_v
         self.name = f"rolling({joint})"
-        self._s = np.zeros(3)
-        self._S2 = np.zeros((2, 3))
+        self._geo = None
+
+    def _frame(self, a):
+        """Unit vectors d, t₁, t₂ from the world axle a; raises when the wheel lies flat."""
+        ax, ay, az = a
+        n = math.hypot(ax, ay)
+        if n < 1e-6:
+            raise ConstraintError(f"{self.name}: the wheel lies flat (axle vertical), no contact point")
+        t2 = (ax / n, ay / n)
+        t1 = (t2[1], -t2[0])
+        d = (az * t2[0], az * t2[1], -n)
+        return n, d, t1, t2
 
     def point(self, model, data):
         """World position of the geometric contact point p = C + r d."""
         oMi = data.oMi[self.jid]
-        d = np.asarray(self._down(oMi.rotation @ self.axis))
-        return oMi.translation + self.radius * d
+        a = oMi.rotation @ joint_axis(model.joints[self.jid])
+        _, d, _, _ = self._frame(a)
+        return oMi.translation + self.radius * np.asarray(d)
 
-    def _down(self, a):
-        az = a[2]
-        nw2 = 1.0 - az * az
-        if nw2 < 1e-12:
-            raise ConstraintError(f"{self.name}: the wheel lies flat (axle vertical), no contact point")
-        inv = 1.0 / math.sqrt(nw2)
-        return (az * a[0] * inv, az * a[1] * inv, -(1.0 - az * az) * inv)
-
-    def fill(self, model, data, q, v, t, B, c, drift=None):
-        jid, r = self.jid, self.radius
-        R = data.oMi[jid].rotation
-        a = R @ self.axis
-        d = self._down(a)
+    def fill_B(self, model, data, q, t, B, c):
+        r = self.radius
+        J = pin.getJointJacobian(model, data, self.jid, LWA)
+        a = J[3:, self.iv].tolist()
+        n, d, t1, t2 = self._frame(a)
         sx, sy, sz = r * d[0], r * d[1], r * d[2]
-        J = pin.getJointJacobian(model, data, jid, LWA)
-        S2 = self._S2
-        S2[0, 1] = -sz; S2[0, 2] = sy; S2[1, 0] = sz; S2[1, 2] = -sx
-        # rows x, y of  J_lin - skew(s) J_ang   (velocity of the material point at p)
-        np.subtract(J[:2], S2 @ J[3:], out=B)
-        c[:] = 0.0
-        if drift is None:
-            return
-        acc = pin.getClassicalAcceleration(model, data, jid, LWA)
-        vel = pin.getVelocity(model, data, jid, LWA)
-        aC, alpha, w = acc.linear, acc.angular, vel.angular
-        # ṡ = r ḋ,  ḋ from ȧ = ω × a
-        adot = _cross(w, a)
-        az = a[2]
-        nw = math.sqrt(1.0 - az * az)
-        wv = (-az * a[0], -az * a[1], 1.0 - az * az)            # e_z - (e_z·a) a
-        wdot = (-adot[2] * a[0] - az * adot[0], -adot[2] * a[1] - az * adot[1], -adot[2] * a[2] - az * adot[2])
-        proj = (wv[0] * wdot[0] + wv[1] * wdot[1] + wv[2] * wdot[2]) / (nw * nw)
-        sdot = tuple(-r * (wdot[k] - proj * wv[k]) / nw for k in range(3))
-        s = (sx, sy, sz)
-        al_s = _cross(alpha, s)
-        w_sd = _cross(w, sdot)
-        drift[0] = aC[0] + al_s[0] + w_sd[0]
-        drift[1] = aC[1] + al_s[1] + w_sd[1]
+        self._geo = (a, n, (sx, sy, sz), t1, t2)
+        # B = [T, -T skew(s)] J  with T = [t₁ t₂]ᵀ: rows of the contact point's velocity
+        np.dot(np.array([[t1[0], t1[1], 0.0, -t1[1] * sz, t1[0] * sz, t1[1] * sx - t1[0] * sy],
+                         [t2[0], t2[1], 0.0, -t2[1] * sz, t2[0] * sz, t2[1] * sx - t2[0] * sy]]), J, out=B)
+        c[0] = c[1] = 0.0
+
+    def fill_drift(self, model, data, q, v, t, drift):
+        r = self.radius
+        (ax, ay, az), n, (sx, sy, sz), (t1x, t1y), (t2x, t2y) = self._geo
+        vx, vy, _, wx, wy, wz = pin.getVelocity(model, data, self.jid, LWA).vector.tolist()
+        cx, cy, _, alx, aly, alz = pin.getClassicalAcceleration(model, data, self.jid, LWA).vector.tolist()
+        # ȧ = ω × a
+        adx, ady, adz = wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax
+        # d = (a_z t₂, -n):  ḋ = (ȧ_z t₂ + a_z ṫ₂, -ṅ),  ṅ = t₂·ȧ_h,  ṫ₂ = (ȧ_h - t₂ ṅ) / n,  ṫ₁ = (ṫ₂y, -ṫ₂x)
+        nd = t2x * adx + t2y * ady
+        t2dx, t2dy = (adx - t2x * nd) / n, (ady - t2y * nd) / n
+        sdx, sdy, sdz = r * (adz * t2x + az * t2dx), r * (adz * t2y + az * t2dy), -r * nd
+        # world x, y of d/dt v_p = a_C + α × s + ω × ṡ, and of v_p = v_C + ω × s (zero when rolling)
+        gx = cx + (aly * sz - alz * sy) + (wy * sdz - wz * sdy)
+        gy = cy + (alz * sx - alx * sz) + (wz * sdx - wx * sdz)
+        ux = vx + (wy * sz - wz * sy)
+        uy = vy + (wz * sx - wx * sz)
+        drift[0] = t1x * gx + t1y * gy + t2dy * ux - t2dx * uy
+        drift[1] = t2x * gx + t2y * gy + t2dx * ux + t2dy * uy
 
 
 class SkateContact(Constraint):
@@ -161,9 +187,10 @@ class SkateContact(Constraint):
         self.ground_acceleration = ground_acceleration
         self.rheonomic = ground_velocity is not None
         self.name = f"skate({frame})"
+        self._geo = None
 
     def _normal(self, R):
-        b = R @ self.direction
+        b = (R @ self.direction).tolist()
         hn = math.hypot(b[0], b[1])
         if hn < 1e-9:
             raise ConstraintError(f"{self.name}: the blade is vertical, its ground normal is undefined")
@@ -176,27 +203,29 @@ class SkateContact(Constraint):
         g = self.ground_velocity(t)
         return float(g[0]), float(g[1])
 
-    def fill(self, model, data, q, v, t, B, c, drift=None):
+    def fill_B(self, model, data, q, t, B, c):
         fid = self.fid
         oMf = pin.updateFramePlacement(model, data, fid)
         b, hn, n = self._normal(oMf.rotation)
+        self._geo = (b, hn, n)
         J = pin.getFrameJacobian(model, data, fid, LWA)
         np.add(n[0] * J[0], n[1] * J[1], out=B[0])
         c[0] = 0.0
         if self.rheonomic:
             gx, gy = self._vg(t)
             c[0] = -(n[0] * gx + n[1] * gy)
-        if drift is None:
-            return
-        acc = pin.getFrameClassicalAcceleration(model, data, fid, LWA)
-        vel = pin.getFrameVelocity(model, data, fid, LWA)
-        ap, vp, w = acc.linear, vel.linear, vel.angular
-        bdot = _cross(w, b)
+
+    def fill_drift(self, model, data, q, v, t, drift):
+        fid = self.fid
+        b, hn, n = self._geo
+        ap = pin.getFrameClassicalAcceleration(model, data, fid, LWA).linear.tolist()
+        vp0, vp1, _, w0, w1, w2 = pin.getFrameVelocity(model, data, fid, LWA).vector.tolist()
+        bdot = _cross((w0, w1, w2), b)
         hx, hy = b[0] / hn, b[1] / hn
         proj = hx * bdot[0] + hy * bdot[1]
         dhx, dhy = (bdot[0] - proj * hx) / hn, (bdot[1] - proj * hy) / hn
         ndot = (-dhy, dhx)
-        drift[0] = n[0] * ap[0] + n[1] * ap[1] + ndot[0] * vp[0] + ndot[1] * vp[1]
+        drift[0] = n[0] * ap[0] + n[1] * ap[1] + ndot[0] * vp0 + ndot[1] * vp1
         if self.rheonomic:
             gx, gy = self._vg(t)
             if self.ground_acceleration is not None:
@@ -260,7 +289,7 @@ class VelocityConstraint(Constraint):
             r = r + np.asarray(self._c(qs, t), dtype=float)
         return r
 
-    def fill(self, model, data, q, v, t, B, c, drift=None):
+    def fill_B(self, model, data, q, t, B, c):
         qs = self._sel_q(q)
         Bk = np.asarray(self._B(qs, t), dtype=float)
         if self.iv is None:
@@ -269,8 +298,9 @@ class VelocityConstraint(Constraint):
             B[:] = 0.0
             B[:, self.iv] = Bk
         c[:] = 0.0 if self._c is None else np.asarray(self._c(qs, t), dtype=float)
-        if drift is None:
-            return
+
+    def fill_drift(self, model, data, q, v, t, drift):
+        qs = self._sel_q(q)
         if self._drift is not None:
             drift[:] = np.asarray(self._drift(qs, self._sel_v(v), t), dtype=float)
             return

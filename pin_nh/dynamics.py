@@ -22,6 +22,8 @@ minimum-norm λ over all rows (least squares with the same relative tolerance).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 import scipy.linalg
@@ -66,9 +68,10 @@ class ConstrainedSystem:
         self.rank_checks = 0
         self.rank_changes = 0
         self._since_check = 0
-        self.lam = np.zeros(self.m)  # multipliers of the kept rows, paper's sign (Eq. 1)
+        self._lam_pin = np.zeros(self.m)
         self.tau = np.zeros(self.nv)
         self._zero = np.zeros(self.nv)
+        self._at = None              # what ``data`` holds: (q, t, with M) - see _positions
 
     # --- applied forces and energies ---------------------------------------------------
     def applied(self, t, q, v):
@@ -88,29 +91,51 @@ class ConstrainedSystem:
         return self.robot.energy(q, v)
 
     # --- constraint evaluation ---------------------------------------------------------
-    def _fill(self, q, v, t, drift):
+    # ``data`` holds the kinematics of one configuration at a time. ``_at`` remembers which:
+    # (q object, t, M computed). A projection at q_{n+1} followed by the right-hand side at
+    # (q_{n+1}, ṽ) - what every step of a fixed-step method does - then computes the joint
+    # Jacobians, M and B once. Callers never modify a q array in place after passing it.
+    def _fill_B(self, q, t):
         model, data = self.model, self.data
-        for con, B, c, d in self._views:
-            con.fill(model, data, q, v, t, B, c, d if drift else None)
+        for con, B, c, _ in self._views:
+            con.fill_B(model, data, q, t, B, c)
+
+    def _fill_drift(self, q, v, t):
+        model, data = self.model, self.data
+        for con, _, _, d in self._views:
+            con.fill_drift(model, data, q, v, t, d)
+
+    def _positions(self, q, t, with_M):
+        """Joint Jacobians (and M if asked) at q, and B, c filled; reused when already there."""
+        at = self._at
+        if at is not None and at[0] is q and at[1] == t and (at[2] or not with_M):
+            return
+        pin.computeJointJacobians(self.model, self.data, q)
+        if with_M:
+            pin.crba(self.model, self.data, q)
+        self._fill_B(q, t)
+        self._at = (q, t, with_M)
 
     def evaluate(self, t, q, v=None, drift=False):
         """Fill and return (B, c[, drift]) at (q, t); the drift needs v."""
-        if v is None:
-            v = self._zero
-        if drift:
-            pin.forwardKinematics(self.model, self.data, q, v, self._zero)
-            pin.computeJointJacobians(self.model, self.data)
-        else:
-            pin.computeJointJacobians(self.model, self.data, q)
-        self._fill(q, v, t, drift)
-        return (self.B, self.c, self.drift) if drift else (self.B, self.c)
+        if self.m == 0:
+            return (self.B, self.c, self.drift) if drift else (self.B, self.c)
+        self._positions(q, t, False)
+        if not drift:
+            return self.B, self.c
+        pin.forwardKinematics(self.model, self.data, q, v, self._zero)
+        self._fill_drift(q, v, t)
+        return self.B, self.c, self.drift
 
     def residual(self, t, q, v) -> float:
         """‖B v + c‖₂ over all rows (the paper's constraint error, Figs. 1-2)."""
         if self.m == 0:
             return 0.0
-        B, c = self.evaluate(t, q)
-        return float(np.linalg.norm(B @ v + c))
+        self._positions(q, t, False)
+        r = self.B @ v
+        if self.rheonomic:
+            r += self.c
+        return math.sqrt(r @ r)
 
     def mobility(self, t=None, q=None) -> int:
         """nv − rank(B): how many independent velocities the constraints leave (at (q, t) if
@@ -119,6 +144,30 @@ class ConstrainedSystem:
         if q is not None:
             self.select_rows(t, q)
         return self.nv - self.rank
+
+    def condition_numbers(self, t, q):
+        """2-norm condition numbers of M(q) and of B M⁻¹ Bᵀ on the kept rows (the blocks of
+        the KKT system of Eq. 1-2); ``inf`` when singular, 1 without constraints.
+
+        With M = L Lᵀ and X = L⁻¹ Bᵀ, B M⁻¹ Bᵀ = Xᵀ X, so its condition number is
+        (σ_max/σ_min)² of X, computed without forming the product.
+        """
+        B = None
+        if self.m and self.rank:
+            self.evaluate(t, q)
+            B = self.B[self.rows] if self.rows is not None else self.B.copy()
+        M = pin.crba(self.model, self.data, q)
+        eig = np.linalg.eigvalsh(M)
+        cond_M = float(eig[-1] / eig[0]) if eig[0] > 0 else float("inf")
+        if B is None:
+            return cond_M, 1.0
+        try:
+            L = np.linalg.cholesky(M)
+        except np.linalg.LinAlgError:
+            return cond_M, float("inf")
+        sv = np.linalg.svd(np.linalg.solve(L, B.T), compute_uv=False)
+        cond_G = float((sv[0] / sv[-1]) ** 2) if sv[-1] > 0 else float("inf")
+        return cond_M, cond_G
 
     def select_rows(self, t=None, q=None):
         """Choose linearly independent rows of B (at (q, t) if given, else the current B)."""
@@ -156,29 +205,38 @@ class ConstrainedSystem:
         model, data = self.model, self.data
         tau = self.applied(t, q, v)
         if self.m == 0:
-            a = pin.aba(model, data, q, v, tau)
-            return a, float(tau @ v)
-        pin.computeAllTerms(model, data, q, v)
-        self._fill(q, v, t, True)
+            return pin.aba(model, data, q, v, tau), float(tau @ v)
+        at = self._at
+        if at is not None and at[0] is q and at[1] == t and at[2]:
+            pin.nonLinearEffects(model, data, q, v)          # M, J and B are those of q already
+            pin.forwardKinematics(model, data, q, v, self._zero)
+        else:
+            pin.computeAllTerms(model, data, q, v)
+            self._fill_B(q, t)
+            self._at = (q, t, True)
+        self._fill_drift(q, v, t)
         self._since_check += 1
-        if self.rows is None and self.rank_checks == 0 or self._since_check >= self.rank_check_interval:
+        if self.rank_checks == 0 or self._since_check >= self.rank_check_interval:
             self.select_rows()
         B, c, drift = self._kept()
         if self.rank == 0:
-            a = pin.aba(model, data, q, v, tau)
-            self.lam = np.zeros(0)
-            return a, float(tau @ v)
+            self._lam_pin = np.zeros(0)
+            return pin.aba(model, data, q, v, tau), float(tau @ v)
         rhs_c = drift + gamma * (B @ v + c) if gamma else drift
         a = pin.forwardDynamics(model, data, tau, B, rhs_c, 0.0)
-        if not np.all(np.isfinite(a)):
+        if not math.isfinite(a @ a):
             self.select_rows()
             B, c, drift = self._kept()
             rhs_c = drift + gamma * (B @ v + c) if gamma else drift
             a = pin.forwardDynamics(model, data, tau, B, rhs_c, 0.0)
         lam = data.lambda_c          # Pinocchio: M a + b = τ + Bᵀ λ_pin  →  λ = -λ_pin
-        self.lam = -lam
-        power = float(tau @ v + lam @ (B @ v))
-        return a, power
+        self._lam_pin = lam
+        return a.copy(), float(tau @ v + lam @ (B @ v))
+
+    @property
+    def lam(self):
+        """Multipliers of the kept rows for the last :meth:`rhs`, with the paper's sign (Eq. 1)."""
+        return -self._lam_pin
 
     def multipliers(self):
         """Minimum-norm λ over all rows for the last :meth:`rhs` (Bᵀλ is the same force)."""
@@ -195,42 +253,47 @@ class ConstrainedSystem:
 
         ``metric="euclidean"``: the paper's  ṽ = v - Bᵀ (B Bᵀ)⁻¹ (B v + c)  (Eq. 13, 16).
         ``metric="mass"``: ṽ = v - M⁻¹ Bᵀ (B M⁻¹ Bᵀ)⁻¹ (B v + c), the impulse of least kinetic
-        energy (Gauss); both coincide when M ∝ I.
-        Returns ``(v_new, dv, impulse)``; ``impulse`` is the generalized impulse -Bᵀμ applied
-        (M dv for the mass metric).
+        energy (Gauss); both coincide when M ∝ I. For c = 0 and independent rows the mass
+        projection is Pinocchio's ``impulseDynamics`` (perfectly inelastic impact) in C++.
+        Returns the corrected velocity (a new array).
         """
+        if metric not in ("mass", "euclidean"):
+            raise InputError(f"metric must be 'mass' or 'euclidean', got {metric!r}")
         if self.m == 0:
-            return v, np.zeros_like(v), np.zeros_like(v)
-        self.evaluate(t, q)
+            return v.copy()
+        mass = metric == "mass"
+        self._positions(q, t, mass)
         for attempt in range(2):
-            B, c, _ = self._kept()
             if self.rank == 0:
-                return v, np.zeros_like(v), np.zeros_like(v)
-            r = B @ v + c
-            if metric == "euclidean":
-                W = B.T
-            elif metric == "mass":
-                pin.crba(self.model, self.data, q)
-                pin.cholesky.decompose(self.model, self.data)
-                W = np.column_stack([pin.cholesky.solve(self.model, self.data, row) for row in B])
+                return v.copy()
+            B, c, _ = self._kept()
+            if mass and self.rows is None and not self.rheonomic:
+                v_new = pin.impulseDynamics(self.model, self.data, v, B, 0.0, 0.0).copy()
             else:
-                raise InputError(f"metric must be 'mass' or 'euclidean', got {metric!r}")
-            G = B @ W
-            try:
-                mu = scipy.linalg.solve(G, r, assume_a="pos", check_finite=False)
-            except (np.linalg.LinAlgError, ValueError):
-                mu = np.linalg.lstsq(G, r, rcond=self.rank_rtol)[0]
-            dv = -(W @ mu)
-            v_new = v + dv
+                r = B @ v + c
+                if mass:
+                    pin.cholesky.decompose(self.model, self.data)
+                    W = np.column_stack([pin.cholesky.solve(self.model, self.data, row) for row in B])
+                else:
+                    W = B.T
+                G = B @ W
+                try:
+                    mu = scipy.linalg.solve(G, r, assume_a="pos", check_finite=False)
+                except (np.linalg.LinAlgError, ValueError):
+                    mu = np.linalg.lstsq(G, r, rcond=self.rank_rtol)[0]
+                v_new = v - W @ mu
             if self.rows is None or attempt == 1:
                 break
             # dropped rows must follow: if not, the rank structure changed here
             full = self.B @ v_new + self.c
-            # a row set that was independent at the last check can become ill-conditioned as
-            # the robot turns (world-axis rows mix): the dropped rows then show it first
             if np.linalg.norm(full) <= self.dropped_row_rtol * (1.0 + np.linalg.norm(self.B @ v)
                                                                  + float(np.abs(self.B).max()) * np.linalg.norm(v_new)):
                 break
             self.select_rows()
-        impulse = -(B.T @ mu)
-        return v_new, dv, impulse
+        return v_new
+
+    def impulse(self, q, dv):
+        """The generalized impulse M(q) dv that produces a velocity jump dv."""
+        M = pin.crba(self.model, self.data, q)
+        self._at = None
+        return M @ dv

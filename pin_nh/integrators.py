@@ -187,43 +187,54 @@ class AB3(Integrator):
     x_{n+1} = x_n + h (23 f_n - 16 f_{n-1} + 5 f_{n-2}) / 12. One evaluation per step once
     started. Its stability interval on the negative real axis is [-6/11, 0]: with Baumgarte
     (Eq. 3) the constraint error decays like e^{-γt} only while hγ < 6/11.
-    History entries are (q, v, a, power) at the start of past steps; past velocities are
-    mapped into the chart at q_n (identity on a vector space).
+    The history is a ring of the last three (v, a, power) at the start of past steps (and
+    their q on a Lie group, where past velocities are mapped into the chart at q_n).
     """
     name, order = "ab3", 3
-    _w = np.array([23.0, -16.0, 5.0]) / 12.0
     _starter = RK4()
 
     def init(self, fun, state, h, space):
         s = super().init(fun, state, h, space)
+        n = state.v.size
         s.extra["rk4"] = self._starter.init(fun, state, h, space)
-        s.extra["hist"] = []
+        s.extra["V"], s.extra["A"], s.extra["P"] = np.zeros((3, n)), np.zeros((3, n)), np.zeros(3)
+        s.extra["Q"] = [None, None, None]
+        w = h * np.array([23.0, -16.0, 5.0]) / 12.0
+        # weights by ring slot when the newest entry sits in slot k: slot k-j gets w[j]
+        s.extra["W"] = [np.array([w[(k - i) % 3] for i in range(3)]) for k in range(3)]
         return s
 
     def step(self, s):
-        x, hist = s.state, s.extra["hist"]
-        f = s.fun(x.t, x.q, x.v)
+        x, e = s.state, s.extra
+        a, p = s.fun(x.t, x.q, x.v)
         s.nfev += 1
-        hist.insert(0, (x.q, x.v, f[0], f[1]))
-        del hist[3:]
-        if len(hist) < 3:
-            r = s.extra["rk4"]
+        k = s.nstep % 3
+        V, A, P = e["V"], e["A"], e["P"]
+        V[k], A[k], P[k] = x.v, a, p
+        e["Q"][k] = x.q
+        if s.nstep < 2:
+            r = e["rk4"]
             r.state, r.h = x, s.h
             before = r.nfev
-            Kq, Ka, Kp = self._starter._stages(r, first=f)
+            Kq, Ka, Kp = self._starter._stages(r, first=(a, p))
             s.nfev += r.nfev - before
-            b = RK4._b
-            x.q = s.space.advance(x.q, s.h * (b @ Kq))
-            x.v = x.v + s.h * (b @ Ka)
-            x.w = x.w + s.h * float(b @ Kp)
+            b, h = RK4._b, s.h
+            x.q = s.space.advance(x.q, h * (b @ Kq))
+            x.v = x.v + h * (b @ Ka)
+            x.w = x.w + h * float(b @ Kp)
         else:
-            w, h, space = self._w, s.h, s.space
-            (q0, v0, a0, p0), (q1, v1, a1, p1), (q2, v2, a2, p2) = hist
-            k1 = space.chart_velocity(q0, q1, v1)
-            k2 = space.chart_velocity(q0, q2, v2)
-            x.q = space.advance(q0, h * (w[0] * v0 + w[1] * k1 + w[2] * k2))
-            x.v = v0 + h * (w[0] * a0 + w[1] * a1 + w[2] * a2)
-            x.w = x.w + h * (w[0] * p0 + w[1] * p1 + w[2] * p2)
+            w = e["W"][k]
+            space = s.space
+            if space.vector_space:
+                dq = w @ V
+            else:
+                Q = e["Q"]
+                dq = w[k] * x.v
+                for j in ((k - 1) % 3, (k - 2) % 3):
+                    dq = dq + w[j] * space.chart_velocity(x.q, Q[j], V[j])
+            x.q = space.advance(x.q, dq)
+            x.v = x.v + w @ A
+            x.w = x.w + float(w @ P)
         s.advance_time()
 
 

@@ -96,7 +96,9 @@ class VelocityCorrection(NoStabilization):
         x = state.copy()
         res0 = system.residual(x.t, x.q, x.v)
         T0 = system.kinetic_energy(x.q, x.v)
-        v, dv, impulse = system.project(x.t, x.q, x.v, self.metric)
+        v = system.project(x.t, x.q, x.v, self.metric)
+        dv = v - x.v
+        impulse = system.impulse(x.q, dv)
         x.v = v
         T1 = system.kinetic_energy(x.q, v)
         self.initial_correction = {
@@ -112,9 +114,10 @@ class VelocityCorrection(NoStabilization):
 
     def _correct(self, s):
         x = s.state
-        v, dv, _ = self.system.project(x.t, x.q, x.v, self.metric)
+        v = self.system.project(x.t, x.q, x.v, self.metric)
         self.corrections += 1
-        n = float(np.abs(dv).max()) if dv.size else 0.0
+        dv = v - x.v
+        n = dv @ dv
         if n > self.max_correction:
             self.max_correction = n
         return v
@@ -124,7 +127,7 @@ class VelocityCorrection(NoStabilization):
         self.integrator.set_velocity(s, self._correct(s))
 
     def counters(self):
-        return {"corrections": self.corrections, "max_velocity_correction": self.max_correction,
+        return {"corrections": self.corrections, "max_velocity_correction": math.sqrt(self.max_correction),
                 "initial_correction": self.initial_correction}
 
 
@@ -156,7 +159,7 @@ class EnergyRescaling(VelocityCorrection):
         """Eq. 17b with target H0 + W; returns the rescaled velocity (or v, counted, if not)."""
         system = self.system
         if system.rheonomic:
-            vp, _, _ = system.project(t, q, np.zeros_like(v), "mass")
+            vp = system.project(t, q, np.zeros_like(v), "mass")
         else:
             vp = None
         vh = v if vp is None else v - vp

@@ -16,6 +16,10 @@ def paper_B(qs, t):
     return [[1.0, 0.0, -math.cos(phi), 0.0], [0.0, 1.0, -math.sin(phi), 0.0]]
 
 
+def heading_rotation(phi):
+    return np.array([[math.cos(phi), math.sin(phi)], [-math.sin(phi), math.cos(phi)]])
+
+
 def test_wheel_mass_matrix_is_identity(rng):
     robot = Robot("builtin:rolling_wheel")
     for _ in range(5):
@@ -30,12 +34,15 @@ def test_rolling_contact_gives_the_papers_B(rng):
     literal = ConstrainedSystem(robot, [VelocityConstraint(robot, paper_B, joints=["x", "y", "theta", "phi"])])
     for _ in range(10):
         q = rng.uniform(-4, 4, 4)
-        B1, _ = rolling.evaluate(0.0, q)
-        B2, _ = literal.evaluate(0.0, q)
-        np.testing.assert_allclose(B1, B2, atol=1e-15)
-        # and the paper's formula itself, in Pinocchio's column order (x, y, phi, theta)
+        B1 = rolling.evaluate(0.0, q)[0].copy()
+        B2 = literal.evaluate(0.0, q)[0].copy()
+        # the rolling rows are the paper's world-axis rows turned into the wheel's forward and
+        # lateral directions: B_rolling = T(φ) B_paper, T a rotation (same residual norm)
         phi = q[2]
-        np.testing.assert_allclose(B1, [[1, 0, 0, -math.cos(phi)], [0, 1, 0, -math.sin(phi)]], atol=1e-15)
+        T = heading_rotation(phi)
+        np.testing.assert_allclose(B1, T @ B2, atol=1e-15)
+        # and the paper's formula itself, in Pinocchio's column order (x, y, phi, theta)
+        np.testing.assert_allclose(T.T @ B1, [[1, 0, 0, -math.cos(phi)], [0, 1, 0, -math.sin(phi)]], atol=1e-15)
 
 
 def _fd_check(system, t, q, v, eps=1e-5):
@@ -118,10 +125,13 @@ def test_user_constraint_drift_by_finite_differences_matches_closed_form(rng):
     for _ in range(5):
         q, v = rng.uniform(-3, 3, 4), rng.normal(size=4)
         d1 = fd_sys.evaluate(0.0, q, v, drift=True)[2].copy()
-        d2 = cf_sys.evaluate(0.0, q, v, drift=True)[2].copy()
+        B2, _, d2 = (x.copy() for x in cf_sys.evaluate(0.0, q, v, drift=True))
         d3 = roll.evaluate(0.0, q, v, drift=True)[2].copy()
         np.testing.assert_allclose(d1, d2, atol=1e-8)
-        np.testing.assert_allclose(d3, d2, atol=1e-14)
+        # rolling rows = T(φ) × paper rows, so their drift is T d + Ṫ (B v)
+        phi, phid = q[2], v[2]
+        Tdot = phid * np.array([[-math.sin(phi), math.cos(phi)], [-math.cos(phi), -math.sin(phi)]])
+        np.testing.assert_allclose(d3, heading_rotation(phi) @ d2 + Tdot @ (B2 @ v), atol=1e-13)
 
 
 def test_coaxial_wheels_rank_deficient_B():
@@ -140,8 +150,13 @@ def test_coaxial_wheels_rank_deficient_B():
     system.rhs(traj.t[-1], traj.q[-1], traj.v[-1])
     lam = system.multipliers()
     assert np.isfinite(lam).all()
-    # minimum norm: λ has no component in the null space of Bᵀ (the redundant combination)
+    # coaxial wheels: the lateral rows are identical (rows 1 and 3), at every heading
     B, _ = system.evaluate(traj.t[-1], traj.q[-1])
+    np.testing.assert_allclose(B[1], B[3], atol=1e-15)
+    assert system.rows is not None and len(system.rows) == 3
+    # minimum norm: λ has no component in the null space of Bᵀ (the redundant combination),
+    # so the side force is shared equally
+    assert abs(lam[1] - lam[3]) <= 1e-9 * (1 + np.abs(lam).max())
     U, sv, _ = np.linalg.svd(B)
     assert sv[-1] < 1e-12 * sv[0]                 # one redundant combination of rows
     null = U[:, -1]
