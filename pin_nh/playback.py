@@ -185,7 +185,7 @@ def _bvh_stl(geom) -> bytes:
     nv, nt = geom.num_vertices, geom.num_tris
     if nv == 0 or nt == 0:
         return b""
-    V = np.array([geom.vertex(i) for i in range(nv)], dtype=np.float32)
+    V = np.asarray(geom.vertices(), dtype=np.float32)
     T = np.array([[geom.tri_indices(i)[j] for j in range(3)] for i in range(nt)], dtype=np.int64)
     rec = np.zeros(nt, dtype=[("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
     rec["v"] = V[T]
@@ -194,8 +194,10 @@ def _bvh_stl(geom) -> bytes:
 
 def _material(mc, go, ids):
     rgba = np.asarray(go.meshColor, dtype=float)
-    r, g, b = (int(round(255 * min(max(x, 0.0), 1.0))) for x in rgba[:3])
-    alpha = float(min(max(rgba[3], 0.0), 1.0))
+    if rgba.shape != (4,) or not (np.isfinite(rgba).all() and (rgba >= 0).all() and (rgba <= 1).all()):
+        raise ModelError(f"geometry {go.name!r}: colour rgba {rgba.tolist()} must be 4 numbers in [0, 1]")
+    r, g, b = (int(round(255 * x)) for x in rgba[:3])
+    alpha = float(rgba[3])
     return ids(mc.geom.MeshPhongMaterial(color=(r << 16) | (g << 8) | b, opacity=alpha,
                                          transparent=alpha < 1.0))
 
@@ -250,7 +252,7 @@ def _bounding_radius(go) -> float:
         r = 0.0
     if not math.isfinite(r):
         r = 0.0
-    return r * float(np.max(np.abs(go.meshScale))) if hasattr(go, "meshScale") else r
+    return r  # meshes: Pinocchio's vertices already carry the URDF scale
 
 
 # --- the page ----------------------------------------------------------------------------

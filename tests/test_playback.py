@@ -150,12 +150,16 @@ def _evil_robot(tmp_path):
     from xml.sax.saxutils import quoteattr
     _binary_stl(tmp_path / EVIL_FILE)
     (tmp_path / (EVIL.replace("/", "_") + ".obj")).write_text("v 0 0 0.2\nv 0.2 0 0.2\nv 0 0.2 0.2\nf 1 2 3\n")
+    (tmp_path / "tri.ply").write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                                      "property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+                                      "end_header\n0 0 0.3\n0.2 0 0.3\n0 0.2 0.3\n3 0 1 2\n")
     urdf = f"""<?xml version="1.0"?>
 <robot name={quoteattr(EVIL)}>
   <link name={quoteattr(EVIL + "_base")}>
     <inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>
     <visual><geometry><box size="0.3 0.2 0.1"/></geometry></visual>
     <visual><geometry><mesh filename={quoteattr(EVIL.replace("/", "_") + ".obj")}/></geometry></visual>
+    <visual><geometry><mesh filename="tri.ply"/></geometry></visual>
   </link>
   <link name={quoteattr(EVIL + "_arm")}>
     <inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>
@@ -176,7 +180,7 @@ def test_names_from_the_urdf_are_escaped(tmp_path):
     traj = SimpleNamespace(t=np.array([0.0, 1.0]), q=np.array([[0, 0, 1, 0, 1, 0], [1, 0, 0, 1.0, 0, 1]]))
     page, info = playback_html(robot, traj, title=EVIL + " scene")
     text = page.decode("utf-8")
-    assert info["meshes"] == 2  # the STL and the OBJ
+    assert info["meshes"] == 3  # the STL, the OBJ, and the PLY as the triangles Pinocchio loaded
     for raw in (EVIL, "<img", "</script>alert", "onerror=alert(1)>"):
         assert raw not in text.replace("</script>\n<script", ""), raw
     assert "&lt;script&gt;alert(1)&lt;/script&gt; scene · pin_nh playback</title>" in text
