@@ -27,6 +27,7 @@ Which stabilizers apply (all of them to every integrator here):
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,14 +51,34 @@ class State:
 
 
 class Space:
-    """How configurations move: ``pin.integrate`` and the chart map of stage velocities."""
+    """How configurations move: ``pin.integrate`` and the chart map of stage velocities.
+
+    Planar joints are moved by an SE(2) exponential of our own: Pinocchio 4.1's loses the
+    sideways part of a step when the turn per step is small (relative error ~1e-16/φ²; at
+    φ = 1e-8 rad the sideways displacement is lost altogether), which a wheeled base driving
+    almost straight hits at every step. Here (1 - cos φ)/φ = 2 sin²(φ/2)/φ has no cancellation.
+    """
 
     def __init__(self, model, vector_space: bool):
         self.model = model
         self.vector_space = vector_space
+        self.planar = [(j.idx_q, j.idx_v) for j in model.joints[1:] if j.shortname() == "JointModelPlanar"]
 
     def advance(self, q, dq):
-        return pin.integrate(self.model, q, dq)
+        out = pin.integrate(self.model, q, dq)
+        for iq, iv in self.planar:
+            x, y, c, s = q[iq:iq + 4].tolist()
+            vx, vy, phi = dq[iv:iv + 3].tolist()
+            if phi == 0.0:
+                sx, sy = vx, vy
+            else:
+                a, b = math.sin(phi) / phi, 2.0 * math.sin(0.5 * phi) ** 2 / phi
+                sx, sy = a * vx - b * vy, b * vx + a * vy
+            cp, sp = math.cos(phi), math.sin(phi)
+            c2, s2 = c * cp - s * sp, s * cp + c * sp
+            nrm = math.hypot(c2, s2)
+            out[iq:iq + 4] = (x + c * sx - s * sy, y + s * sx + c * sy, c2 / nrm, s2 / nrm)
+        return out
 
     def chart_velocity(self, q_base, q, v):
         """u̇ for u = q ⊖ q_base given the velocity v at q (v itself on a vector space)."""
