@@ -7,6 +7,7 @@ where a missing browser is a failure.
 import io
 import math
 import os
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -306,6 +307,10 @@ def test_browser_leaves_no_process_behind(wheel_run, tmp_path):
     assert _profile_processes(profile)
     b.close()
     assert b.proc is None and not Path(profile).exists()
+    for _ in range(50):  # the browser's helper processes exit with it; give them a moment
+        if not _profile_processes(profile):
+            break
+        time.sleep(0.1)
     assert _profile_processes(profile) == []
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)
