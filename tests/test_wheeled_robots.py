@@ -16,6 +16,7 @@ import scipy.integrate
 
 from pin_nh import get_scene
 from pin_nh.cli import main as cli_main
+from pin_nh.constraints import RollingContact
 from pin_nh.model import robots_dir
 from pin_nh.scene import builtin_scenes, load_scene
 
@@ -206,12 +207,20 @@ def test_tiago_matches_the_reduced_equations(tl, tr):
         assert abs(psi[-1]) > 0.5 and np.hypot(x[-1], y[-1]) > 1e-4
 
 
-def symmetrize(sc, com=True, wheels=True):
-    """Make the two mass properties that bend TIAGo's straight paths symmetric (nothing else):
+def symmetrize(sc, com=True, wheels=True, axles=False):
+    """Make what bends TIAGo's straight paths symmetric (nothing else):
     ``com`` moves the base link's centre of mass so that the robot's lies over the axle
     midpoint; ``wheels`` drops the wheels' products of inertia (the URDF's ixy, ixz, iyz of
-    order 1e-8 kg m², which tilt the spinning wheels' principal axes)."""
+    order 1e-8 kg m², which tilt the spinning wheels' principal axes); ``axles`` replaces the
+    URDF's wheel-joint roll -1.57079632679 by -π/2 (the 4.9e-12 rad difference tilts both
+    axles the same way, a camber of opposite sign on the two wheels)."""
     m = sc.robot.model
+    if axles:
+        for n in ("wheel_left_joint", "wheel_right_joint"):
+            jid = sc.robot.joint_id(n)
+            P = m.jointPlacements[jid]
+            m.jointPlacements[jid] = pin.SE3(pin.rpy.rpyToMatrix(-math.pi / 2, 0.0, 0.0), P.translation)
+        sc.constraints[:] = [RollingContact(sc.robot, c.joint, c.radius) for c in sc.constraints]
     if com:
         c = pin.centerOfMass(m, m.createData(), sc.q0)
         total = sum(i.mass for i in m.inertias)
@@ -253,13 +262,14 @@ def test_tiago_coasts_straight_up_to_its_wheels_products_of_inertia():
     assert traj.q[-1, 0] == pytest.approx(0.5 * T, rel=1e-9)
 
 
-def test_symmetric_tiago_equal_torques_drive_straight():
-    sc = symmetrize(load_scene(tiago_doc(0.3, 0.3)))
+@pytest.mark.parametrize("axles,tol", [(False, 1e-9), (True, 1e-12)], ids=["urdf_axles", "exact_axles"])
+def test_symmetric_tiago_equal_torques_drive_straight(axles, tol):
+    sc = symmetrize(load_scene(tiago_doc(0.3, 0.3)), axles=axles)
     traj = sc.run(T=10.0)
     check_run(traj, rows=4, rank=3)
     assert traj.q[-1, 0] > 1.0
-    assert np.abs(traj.q[:, 1]).max() <= 1e-9
-    assert np.abs(yaw(traj)).max() <= 1e-9
+    assert np.abs(traj.q[:, 1]).max() <= tol
+    assert np.abs(yaw(traj)).max() <= tol
 
 
 def test_symmetric_tiago_opposite_torques_turn_in_place():
