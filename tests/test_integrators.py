@@ -28,13 +28,14 @@ def test_planar_step_keeps_the_sideways_displacement_of_small_turns(phi):
     if phi == 0:
         a, b = 1.0, 0.0
     else:   # series where they are exact to double precision
-        a = 1 - phi ** 2 / 6 + phi ** 4 / 120 if abs(phi) < 1e-3 else math.sin(phi) / phi
-        b = phi / 2 - phi ** 3 / 24 if abs(phi) < 1e-3 else (1 - math.cos(phi)) / phi
+        a = 1 - phi ** 2 / 6 + phi ** 4 / 120 if abs(phi) <= 1e-3 else math.sin(phi) / phi
+        b = phi / 2 - phi ** 3 / 24 + phi ** 5 / 720 if abs(phi) <= 1e-3 else (1 - math.cos(phi)) / phi
     dx, dy = a * vx - b * vy, b * vx + a * vy
-    ex = 0.3 + math.cos(yaw) * dx - math.sin(yaw) * dy
-    ey = -0.2 + math.sin(yaw) * dx + math.cos(yaw) * dy
-    assert out[0] == pytest.approx(ex, abs=1e-17)
-    assert out[1] == pytest.approx(ey, abs=1e-17)
+    ex = math.cos(yaw) * dx - math.sin(yaw) * dy
+    ey = math.sin(yaw) * dx + math.cos(yaw) * dy
+    # the displacement to 1e-10 relative: losing the sideways 5e-12 at φ = 1e-8 fails this
+    assert out[0] - 0.3 == pytest.approx(ex, rel=1e-10, abs=1e-18)
+    assert out[1] + 0.2 == pytest.approx(ey, rel=1e-10, abs=1e-18)
     assert math.atan2(out[3], out[2]) == pytest.approx(yaw + phi, abs=1e-15)
     assert out[4] == pytest.approx(0.35, abs=1e-16)
     # it agrees with pin.integrate wherever that one is accurate
