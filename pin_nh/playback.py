@@ -89,6 +89,14 @@ def viewer_js_path() -> Path:
     return p
 
 
+def _viewer_js() -> str:
+    js = viewer_js_path().read_text(encoding="utf-8")
+    if "</script" in js.lower() or "<!--" in js:  # would end or break the inline <script>
+        raise ModelError(f"{viewer_js_path()} cannot be inlined in a <script> element (it contains "
+                         "'</script' or '<!--'); use meshcat 0.3.2's bundle")
+    return js
+
+
 # --- names and escaping ----------------------------------------------------------------
 _SAFE = re.compile(r"[^A-Za-z0-9_.-]")
 
@@ -434,7 +442,7 @@ def playback_html(robot_or_system, traj, fps=30, geometry="visual", title=None, 
         title=html.escape(f"{scene} · pin_nh playback"),
         scene=html.escape(scene),
         robot=html.escape(robot.name),
-        viewer_js=viewer_js_path().read_text(encoding="utf-8"),
+        viewer_js=_viewer_js(),
         config=script_json(config),
         meshes=script_json(meshes.table),
         commands=script_json(blobs),

@@ -40,6 +40,7 @@ def test_frame_times_cover_the_run_at_fps():
     assert np.allclose(np.diff(ft), 1 / 30)
     ft = frame_times(np.array([0.5, 1.0, 1.27]), 10)  # the last saved time is always a frame
     assert np.allclose(ft, [0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.27])
+    assert frame_times(np.array([2.0]), 30).tolist() == [2.0]  # a single state: one still frame
 
 
 def test_resampling_is_lie_group_interpolation_not_frame_skipping():
