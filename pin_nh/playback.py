@@ -330,6 +330,7 @@ def playback_html(robot_or_system, traj, fps=30, geometry="visual", title=None, 
     robot = robot_or_system.robot if system is not None else robot_or_system
     model = robot.model
     t, q = _check_inputs(model, traj, fps, geometry, speed)
+    fps, speed = float(fps), float(speed)  # 30 and 30.0 must give the same bytes
     mc = _meshcat()
     mg, Path_ = mc.geom, mc.Path
     summary = getattr(traj, "summary", {}) or {}

@@ -74,6 +74,8 @@ def test_same_run_gives_byte_identical_html(wheel_run, tmp_path):
                        title=scene2.name)
     assert (tmp_path / "a.html").read_bytes() == (tmp_path / "b.html").read_bytes()
     assert a.size_bytes == b.size_bytes == os.path.getsize(tmp_path / "a.html")
+    same, _ = playback_html(system, traj, fps=30.0, title=scene.name)  # as the CLI passes it
+    assert same == (tmp_path / "a.html").read_bytes()
     other, _ = playback_html(system, traj, fps=25, title=scene.name)
     assert other != (tmp_path / "a.html").read_bytes()
 
