@@ -338,5 +338,6 @@ def test_interrupted_cli_run_writes_a_complete_trajectory(sig, tmp_path):
     assert traj.status == "interrupted" and "interrupted at t = " in traj.message
     assert len(traj) > 2 and finite(traj)
     assert np.all(np.diff(traj.t) > 0) and traj.summary["saved_states"] == len(traj)
-    assert traj.summary["max_constraint_residual_after_start"] <= 1e-13
+    # round-off grows with the heading angle (phi ~ t, hundreds of radians after a few seconds)
+    assert traj.summary["max_constraint_residual_after_start"] <= 1e-10
     assert not [f for f in os.listdir(out) if f.startswith(".")]    # no temporary files left
