@@ -30,6 +30,7 @@ results.json schema (``SCHEMA_VERSION``)::
 
     {"schema": 1, "quick": bool, "created_by": "pin-nh bench", "executor": str, "workers": int,
      "wall_time_s": float, "versions": {"pin_nh", "pinocchio", "numpy", "scipy", "mujoco"?},
+     "skipped": {SCENE: reason},
      "scenes": {SCENE: {"reference": {"kind": "closed_form" | "quadrature" | "tight_run",
                                        "description": str},
                         "T": float, "save_dt": float, "q0": [...], "v0": [...] (consistent),
@@ -39,9 +40,22 @@ results.json schema (``SCHEMA_VERSION``)::
      "peers": {"mujoco": {...} | {"skipped": reason}}}
 
     POINT = {"scene", "line", "integrator", "stabilizer", "gamma", "metric", "energy",
-             "dt", "rtol", "atol", "status", "message", "steps", "rhs_evaluations",
-             "cpu_time_s", "wall_time_s", "q_error", "v_error", "max_residual",
-             "energy_error", "series": {"t", "residual", "energy_error"} (at most 201 samples)}
+             "dt" (fixed step; scipy: largest step), "rtol", "atol" (scipy only, else null),
+             "status" ("ok" | "diverged" | "interrupted"), "message", "warnings" (numerical
+             warnings raised during the run, e.g. by scipy's Radau), "steps", "rhs_evaluations",
+             "cpu_time_s", "wall_time_s", "q_error", "v_error", "max_residual", "energy_error",
+             "series": {"t", "residual", "energy_error"} (at most 201 samples),
+             and for scenes with a body measure (rolling_disk): "body_joint", "pose_error",
+             "twist_error" (see :func:`body_errors`)}
+
+``skipped`` maps default scenes missing from the installation to the reason. The peer entry
+is described in :mod:`pin_nh.peers` (``points`` of MuJoCo runs with ``pose_error``,
+``twist_error``, ``max_slip``, ``median_slip``, ``max_penetration``, ``cpu_time_s``; and
+``comparison.rows``: for each MuJoCo run the cheapest pin_nh run reaching its pose error).
+
+scipy's methods run with their largest step set to ``save_dt``, so that every method delivers
+at least one state per ``save_dt`` (a sparser output would flatter them: fewer, larger steps
+and fewer times to be scored at).
 """
 from __future__ import annotations
 
@@ -52,6 +66,7 @@ import math
 import os
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -142,7 +157,7 @@ class TightReference(Reference):
             self.segments.append((t, t1, qb, sol.sol))
             y = sol.y[:, -1]
             q = space.advance(qb, y[:n])
-            v, _, _ = system.project(t1, q, y[n:], "mass")
+            v = system.project(t1, q, y[n:], "mass")
             t = t1
         self._space = None
 
@@ -172,7 +187,7 @@ class TightReference(Reference):
 def consistent_state(system, q0, v0, t0=0.0):
     """The scene's initial state with v projected onto {B v + c = 0} (Eq. 16, mass metric)."""
     system.select_rows(t0, q0)
-    v, _, _ = system.project(t0, q0, v0, "mass")
+    v = system.project(t0, q0, v0, "mass")
     return np.array(q0, float), np.array(v, float)
 
 
@@ -357,14 +372,17 @@ def run_point(point: dict) -> dict:
     fixed = point["rtol"] is None
     save_every = max(1, int(round(point["save_dt"] / point["dt"]))) if fixed else 1
     kw = {} if fixed else {"rtol": point["rtol"], "atol": point["atol"]}
-    traj = simulate(system, q0, v0, T=point["T"], dt=point["dt"], integrator=point["integrator"],
-                    stabilizer=point["stabilizer"], gamma=point["gamma"] or 5.0, metric=point["metric"],
-                    energy=point["energy"], save_every=save_every, scene=point["scene"], **kw)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        traj = simulate(system, q0, v0, T=point["T"], dt=point["dt"], integrator=point["integrator"],
+                        stabilizer=point["stabilizer"], gamma=point["gamma"] or 5.0, metric=point["metric"],
+                        energy=point["energy"], save_every=save_every, scene=point["scene"], **kw)
     s = traj.summary
     out = {k: point[k] for k in ("scene", "line", "integrator", "stabilizer", "gamma", "metric", "energy",
                                  "dt", "rtol", "atol")}
     out.update(status=traj.status, message=traj.message, steps=s["steps"], rhs_evaluations=s["rhs_evaluations"],
-               cpu_time_s=s["cpu_time_s"], wall_time_s=s["wall_time_s"])
+               cpu_time_s=s["cpu_time_s"], wall_time_s=s["wall_time_s"],
+               warnings=sorted({f"{w.category.__name__}: {w.message}" for w in caught}))
     sc = score(system.model, traj, point["reference"])
     idx = _downsample(len(traj.t))
     out.update({k: sc[k] for k in ("q_error", "v_error", "max_residual", "energy_error")})
@@ -540,65 +558,88 @@ def _plt():
     return plt
 
 
-def _style(i):
-    colors = ["C0", "C1", "C2", "C3", "C4", "C5", "C6", "C7", "C8", "C9"]
-    marks = "os^vDP*Xhd"
-    return colors[i % 10], marks[(i // 10) % 10]
+INTEGRATOR_COLORS = {"euler": "C0", "symplectic_euler": "C1", "rk4": "C2", "ab3": "C3", "scipy:DOP853": "C4",
+                     "scipy:Radau": "C5", "scipy:RK45": "C6"}
+STABILIZER_MARKS = "osD^vP*Xh"
+
+
+def _stab_label(line):
+    return line.split(" + ", 1)[1]
 
 
 def plot_scene(name, points, out, peer=None):
-    """Work-precision (q error vs CPU time; q error vs dt), residual and energy plots."""
+    """Work-precision (q error vs CPU time; q error vs dt), residual and energy plots.
+
+    Colour = integrator, marker = stabilizer; scipy's methods dashed. The residual and energy
+    plots have one panel per stabilizer, each run at the step nearest 0.01 s (scipy: the
+    middle tolerance)."""
     plt = _plt()
     out = Path(out)
     paths = []
     lines = lines_of(points)
+    stabs = list(dict.fromkeys(_stab_label(ln) for ln in lines))
     fig, axes = plt.subplots(1, 2, figsize=(14, 6.5))
-    for i, (line, pts) in enumerate(lines.items()):
+    for line, pts in lines.items():
         ok = [p for p in pts if p["status"] == "ok" and p["q_error"] > 0]
         if not ok:
             continue
-        c, m = _style(i)
-        ls = "--" if pts[0]["integrator"].startswith("scipy") else "-"
+        integ = pts[0]["integrator"]
+        c = INTEGRATOR_COLORS.get(integ, "k")
+        m = STABILIZER_MARKS[stabs.index(_stab_label(line)) % len(STABILIZER_MARKS)]
+        ls = "--" if integ.startswith("scipy") else "-"
         axes[0].loglog([p["cpu_time_s"] for p in ok], [p["q_error"] for p in ok], ls, color=c, marker=m, ms=4,
-                       lw=1, label=line)
+                       lw=1, label=line, mfc="none")
         if pts[0]["rtol"] is None:
-            axes[1].loglog([p["dt"] for p in ok], [p["q_error"] for p in ok], ls, color=c, marker=m, ms=4, lw=1)
+            axes[1].loglog([p["dt"] for p in ok], [p["q_error"] for p in ok], ls, color=c, marker=m, ms=4, lw=1,
+                           mfc="none")
     if peer and peer.get("points"):
-        pp = [p for p in peer["points"] if p["status"] == "ok"]
-        axes[0].loglog([p["cpu_time_s"] for p in pp], [p["pose_error"] for p in pp], "k:", marker="x", lw=1.5,
-                       label="MuJoCo (pose error of the disk)")
-        axes[1].loglog([p["dt"] for p in pp], [p["pose_error"] for p in pp], "k:", marker="x", lw=1.5)
+        for setting, ls in zip(dict.fromkeys(p["setting"] for p in peer["points"]), (":", "-.")):
+            pp = [p for p in peer["points"] if p["status"] == "ok" and p["setting"] == setting]
+            axes[0].loglog([p["cpu_time_s"] for p in pp], [p["pose_error"] for p in pp], ls, color="k", marker="x",
+                           lw=1.5, label=f"MuJoCo {setting} (pose error of the disk)")
+            axes[1].loglog([p["dt"] for p in pp], [p["pose_error"] for p in pp], ls, color="k", marker="x", lw=1.5)
     axes[0].set_xlabel("CPU time of the integration loop [s]")
-    axes[0].set_ylabel("max_k ‖q(t_k) ⊖ q_ref(t_k)‖")
-    axes[0].set_title(f"{name}: work-precision")
+    axes[0].set_ylabel("max_k ‖q(t_k) ⊖ q_ref(t_k)‖" + (" (MuJoCo: disk pose error)" if peer else ""))
+    axes[0].set_title(f"{name}: work-precision (colour: integrator, marker: stabilizer)")
     axes[1].set_xlabel("dt [s]")
     axes[1].set_title("error vs step size (fixed-step methods)")
     for ax in axes:
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=6, ncol=2, loc="best")
+    axes[0].legend(fontsize=5.5, ncol=2, loc="best")
     fig.tight_layout()
     paths.append(out / f"{name}_work_precision.png")
     fig.savefig(paths[-1], dpi=100)
     plt.close(fig)
 
     rep = _representative(points)
+    ncol = 3
+    nrow = max(1, math.ceil(len(stabs) / ncol))
     for key, ylabel, fname in (("residual", "‖B v + c‖₂", "residual"),
                                ("energy_error", "|H - (H0 + W)| / |H0|", "energy")):
-        fig, ax = plt.subplots(figsize=(9, 5))
-        for i, p in enumerate(rep):
-            c, m = _style(i)
-            y = np.maximum(np.asarray(p["series"][key]), 1e-17)
-            ls = "--" if p["integrator"].startswith("scipy") else "-"
-            step = f"dt={p['dt']:g}" if p["rtol"] is None else f"rtol={p['rtol']:g}"
-            ax.semilogy(p["series"]["t"], y, ls, color=c, lw=1, label=f"{p['line']} ({step})")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel(ylabel)
-        ax.set_title(f"{name}: {ylabel} over time")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=6, ncol=2)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(15, 4 * nrow), sharex=True, sharey=True, squeeze=False)
+        for k, st in enumerate(stabs):
+            ax = axes[k // ncol][k % ncol]
+            for p in rep:
+                if _stab_label(p["line"]) != st:
+                    continue
+                y = np.maximum(np.asarray(p["series"][key]), 1e-17)
+                ls = "--" if p["integrator"].startswith("scipy") else "-"
+                step = f"dt={p['dt']:g}" if p["rtol"] is None else f"rtol={p['rtol']:g}"
+                ax.semilogy(p["series"]["t"], y, ls, color=INTEGRATOR_COLORS.get(p["integrator"], "k"), lw=1,
+                            label=f"{p['integrator']} ({step})")
+            ax.set_title(st, fontsize=9)
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend(fontsize=6)
+        for k in range(len(stabs), nrow * ncol):
+            axes[k // ncol][k % ncol].set_visible(False)
+        for ax in axes[-1]:
+            ax.set_xlabel("t [s]")
+        for row in axes:
+            row[0].set_ylabel(ylabel)
+        fig.suptitle(f"{name}: {ylabel} over time")
         fig.tight_layout()
         paths.append(out / f"{name}_{fname}.png")
-        fig.savefig(paths[-1], dpi=100)
+        fig.savefig(paths[-1], dpi=90)
         plt.close(fig)
     return paths
 

@@ -11,7 +11,7 @@ from pin_nh.cli import main
 
 POINT_KEYS = {"scene", "line", "integrator", "stabilizer", "gamma", "metric", "energy", "dt", "rtol", "atol",
               "status", "message", "steps", "rhs_evaluations", "cpu_time_s", "wall_time_s", "q_error", "v_error",
-              "max_residual", "energy_error", "series"}
+              "max_residual", "energy_error", "series", "warnings"}
 
 
 @pytest.fixture(scope="module")
@@ -150,3 +150,15 @@ def test_mujoco_disk_beside_pin_nh():
     assert res["comparison"]["pin_nh_best_pose_error"] < 1e-6 < res["comparison"]["mujoco_best_pose_error"]
     assert len(res["comparison"]["rows"]) == len(res["points"])
     assert "MuJoCo" in "\n".join(peers.markdown_section({"mujoco": res}, {}))
+
+
+def test_without_mujoco_the_peer_is_skipped_unless_ci(monkeypatch):
+    from pin_nh import peers
+    monkeypatch.setitem(__import__("sys").modules, "mujoco", None)   # import mujoco raises ImportError
+    monkeypatch.delenv("CI", raising=False)
+    pts, header, ref = bench.sweep_points("rolling_disk", quick=True)
+    res = peers.mujoco_disk_comparison(bench._load("rolling_disk")[0], header, ref, [], quick=True)
+    assert "mujoco is not installed" in res["skipped"] and "pin_nh[bench]" in res["skipped"]
+    monkeypatch.setenv("CI", "true")
+    with pytest.raises(ImportError):
+        peers.mujoco_disk_comparison(bench._load("rolling_disk")[0], header, ref, [], quick=True)
