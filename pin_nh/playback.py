@@ -18,10 +18,9 @@ What the page shows
 * the motion as a meshcat animation of the joints that carry geometry (placements oMi from
   forward kinematics; each geometry object hangs below its joint at its fixed placement, so
   the file grows with the moving joints, not the number of meshes) at ``fps`` frames per
-  second: the trajectory is resampled
-  at t0 + k / fps (and its last time), each configuration interpolated on the Lie group
-  between the two saved states around it (``pin.interpolate``), not frame-skipped; playback
-  is real time (``speed`` = 1) and loops;
+  second: the trajectory is resampled at t0 + k / fps (and its last time), each
+  configuration interpolated on the Lie group between the two saved states around it
+  (``pin.interpolate``), not frame-skipped; playback is real time (``speed`` = 1) and loops;
 * the camera framing the whole path at start, the scene name in the title and an overlay with
   the playback time.
 
@@ -30,12 +29,17 @@ escaped for HTML, and geometry names are reduced to ``[A-Za-z0-9_.-]`` in meshca
 viewer's scene tree shows them as HTML). The output is byte-identical for equal inputs: object
 ids are counters, not random UUIDs, and floats are packed in single precision.
 
-The page exposes ``window.pin_nh = {duration, t0, fps, frames, scene, seek(t), play(), pause(),
-time(), placement(path), project(points), showRobot(flag)}`` so that tests (and users' scripts) can drive it deterministically.
+Sizes (10 s at 30 fps): rolling_wheel 0.89 MB (0.85 MB of it the viewer bundle); tiago_base
+7.3 MB with visual meshes, 1.4 MB with ``geometry="collision"`` (each under its 2 / 20 MB bound).
 
-:func:`browser_screenshots` opens a written page in headless Chromium through the DevTools
-protocol over a pipe (``--remote-debugging-pipe``: no port is opened) and returns PNG
-screenshots at given playback times, with the page's JavaScript errors.
+The page exposes ``window.pin_nh = {duration, t0, fps, frames, scene, seek(t), play(), pause(),
+time(), placement(path), project(points), showRobot(flag)}`` so that tests (and users'
+scripts) can drive it deterministically.
+
+:class:`HeadlessChromium` opens a written page in headless Chromium through the DevTools
+protocol over a pipe (``--remote-debugging-pipe``: no port is opened);
+:func:`playback_screenshots` returns PNG screenshots at given playback times, with the page's
+JavaScript errors.
 """
 from __future__ import annotations
 
