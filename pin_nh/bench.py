@@ -43,7 +43,8 @@ results.json schema (``SCHEMA_VERSION``)::
              "dt" (fixed step; scipy: largest step), "rtol", "atol" (scipy only, else null),
              "status" ("ok" | "diverged" | "interrupted"), "message", "warnings" (numerical
              warnings raised during the run, e.g. by scipy's Radau), "steps", "rhs_evaluations",
-             "cpu_time_s", "wall_time_s", "q_error", "v_error", "max_residual", "energy_error",
+             "cpu_time_s", "wall_time_s" (medians over "repeats" timings), "repeats",
+             "q_error", "v_error", "max_residual", "energy_error",
              "series": {"t", "residual", "energy_error"} (at most 201 samples),
              and for scenes with a body measure (rolling_disk): "body_joint", "pose_error",
              "twist_error" (see :func:`body_errors`)}
@@ -367,21 +368,25 @@ def run_point(point: dict) -> dict:
     """Simulate one point of the sweep and score it (the executor's task; picklable input)."""
     from .simulate import simulate
     scene, make_system = _load(point["scene_path"])
-    system = make_system()
     q0, v0 = np.array(point["q0"]), np.array(point["v0"])
     fixed = point["rtol"] is None
     save_every = max(1, int(round(point["save_dt"] / point["dt"]))) if fixed else 1
     kw = {} if fixed else {"rtol": point["rtol"], "atol": point["atol"]}
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        traj = simulate(system, q0, v0, T=point["T"], dt=point["dt"], integrator=point["integrator"],
-                        stabilizer=point["stabilizer"], gamma=point["gamma"] or 5.0, metric=point["metric"],
-                        energy=point["energy"], save_every=save_every, scene=point["scene"], **kw)
+    cpu, wall = [], []
+    for _ in range(max(1, int(point.get("repeat", 1)))):
+        system = make_system()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            traj = simulate(system, q0, v0, T=point["T"], dt=point["dt"], integrator=point["integrator"],
+                            stabilizer=point["stabilizer"], gamma=point["gamma"] or 5.0, metric=point["metric"],
+                            energy=point["energy"], save_every=save_every, scene=point["scene"], **kw)
+        cpu.append(traj.summary["cpu_time_s"])
+        wall.append(traj.summary["wall_time_s"])
     s = traj.summary
     out = {k: point[k] for k in ("scene", "line", "integrator", "stabilizer", "gamma", "metric", "energy",
                                  "dt", "rtol", "atol")}
     out.update(status=traj.status, message=traj.message, steps=s["steps"], rhs_evaluations=s["rhs_evaluations"],
-               cpu_time_s=s["cpu_time_s"], wall_time_s=s["wall_time_s"],
+               cpu_time_s=float(np.median(cpu)), wall_time_s=float(np.median(wall)), repeats=len(cpu),
                warnings=sorted({f"{w.category.__name__}: {w.message}" for w in caught}))
     sc = score(system.model, traj, point["reference"])
     idx = _downsample(len(traj.t))
@@ -397,7 +402,7 @@ def line_label(integrator, stab_label):
     return f"{integrator} + {stab_label}"
 
 
-def sweep_points(name, quick=False):
+def sweep_points(name, quick=False, repeat=1):
     """The points of one scene's sweep and the scene's benchmark header (reference, q0, v0)."""
     case = case_for(name)
     scene, make_system = _load(name)
@@ -409,7 +414,8 @@ def sweep_points(name, quick=False):
     fixed = ("euler", "rk4", "ab3") if quick else FIXED_INTEGRATORS
     scipys = ("scipy:DOP853",) if quick else SCIPY_INTEGRATORS
     base = {"scene": scene.name, "scene_path": str(scene.path or name), "q0": q0.tolist(), "v0": v0.tolist(),
-            "T": T, "save_dt": case.save_dt, "reference": ref, "body_joint": case.extra.get("body_joint")}
+            "T": T, "save_dt": case.save_dt, "reference": ref, "body_joint": case.extra.get("body_joint"),
+            "repeat": int(repeat)}
     points = []
     for label, stab, gamma, metric, energy in stabs:
         common = dict(base, stabilizer=stab, gamma=gamma if stab == "baumgarte" else None, metric=metric,
@@ -728,7 +734,7 @@ def _versions():
 
 
 def bench(scenes=DEFAULT_SCENES, out="bench", quick=False, executor="process", scheduler=None, workers=None,
-          peers=True, plots=True, progress=False):
+          peers=True, plots=True, progress=False, repeat=1):
     """Run the benchmark of ``scenes`` and write results.json, report.md and the plots into ``out``.
 
     Scenes without a built-in scene file are skipped with a note (``skipped`` in the result).
@@ -754,7 +760,7 @@ def bench(scenes=DEFAULT_SCENES, out="bench", quick=False, executor="process", s
                 results["skipped"][name] = "no built-in scene of that name in this installation"
                 continue
             raise InputError(f"scene {did_you_mean(name, available)} (or a path to a .toml scene file)")
-        pts, header, ref = sweep_points(name, quick=quick)
+        pts, header, ref = sweep_points(name, quick=quick, repeat=repeat)
         headers[name] = header
         refs[name] = ref
         all_points += pts
@@ -770,7 +776,8 @@ def bench(scenes=DEFAULT_SCENES, out="bench", quick=False, executor="process", s
         disk = "rolling_disk"
         if disk in headers:
             results["peers"] = {"mujoco": mujoco_disk_comparison(_load(disk)[0], headers[disk], refs[disk],
-                                                                 results["scenes"][disk]["points"], quick=quick)}
+                                                                 results["scenes"][disk]["points"], quick=quick,
+                                                                 repeat=repeat)}
         else:
             results["peers"] = {"mujoco": {"skipped": "the rolling_disk scene is not part of this run"}}
     results["wall_time_s"] = time.perf_counter() - wall0
@@ -803,6 +810,8 @@ def add_parser(sub):
                    help="where the runs go: a local process pool (default), a Dask cluster, or this process")
     b.add_argument("--scheduler", help="Dask scheduler address for --executor dask (tcp://host:8786)")
     b.add_argument("--workers", type=int, help="local process-pool size (default: 2 or the core count)")
+    b.add_argument("--repeat", type=int, default=1,
+                   help="time every run this many times and keep the median CPU time (default 1)")
     b.add_argument("--no-peers", action="store_true", help="skip the MuJoCo comparison")
     b.add_argument("--quiet", action="store_true")
     b.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks on errors")
@@ -812,8 +821,10 @@ def add_parser(sub):
 def cmd_bench(args):
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")
+    if args.repeat < 1:
+        raise InputError(f"--repeat must be >= 1, got {args.repeat}")
     res = bench(args.scenes, out=args.out, quick=args.quick, executor=args.executor, scheduler=args.scheduler,
-                workers=args.workers, peers=not args.no_peers, progress=not args.quiet)
+                workers=args.workers, peers=not args.no_peers, progress=not args.quiet, repeat=args.repeat)
     if not args.quiet:
         for name, sc in res["scenes"].items():
             best = {t: cheapest(sc["points"], t) for t in (1e-4, 1e-8)}

@@ -141,8 +141,9 @@ def run_mujoco(mujoco, p, M0, V0, T, dt, save_dt, setting, g=9.81):
             "cpu_time_s": cpu, "wall_time_s": wall, "steps": n, "status": "ok" if ok else "diverged"}
 
 
-def mujoco_disk_comparison(scene, header, reference, pin_points, quick=False):
-    """Run MuJoCo on the scene's disk at several time steps and score it beside pin_nh."""
+def mujoco_disk_comparison(scene, header, reference, pin_points, quick=False, repeat=1):
+    """Run MuJoCo on the scene's disk at several time steps and score it beside pin_nh
+    (CPU time: the median over ``repeat`` runs, measured in this process)."""
     mujoco = _import_mujoco()
     if mujoco is None:
         return {"skipped": "mujoco is not installed (pip install 'pin_nh[bench]'); MuJoCo comparison skipped"}
@@ -156,7 +157,10 @@ def mujoco_disk_comparison(scene, header, reference, pin_points, quick=False):
     points = []
     for setting in SETTINGS:
         for dt in (DTS_QUICK if quick else DTS_FULL):
-            run = run_mujoco(mujoco, p, M0, V0[0], T, dt, save_dt, setting, g=g)
+            runs = [run_mujoco(mujoco, p, M0, V0[0], T, dt, save_dt, setting, g=g) for _ in range(max(1, repeat))]
+            run = runs[-1]
+            run["cpu_time_s"] = float(np.median([r["cpu_time_s"] for r in runs]))
+            run["wall_time_s"] = float(np.median([r["wall_time_s"] for r in runs]))
             qr, vr = reference(run["t"])
             Mr, Vr = body_placements(model, p["joint"], qr, vr)
             pose = np.array([np.linalg.norm(pin.log6(a.actInv(b)).vector) for a, b in zip(Mr, run["M"])])
