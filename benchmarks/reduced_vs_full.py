@@ -16,22 +16,32 @@ between the two. ``--save-every`` sets how often states are saved (and their res
 energy and condition numbers evaluated); the default 1 is what ``pin-nh run`` does.
 
     python benchmarks/reduced_vs_full.py [--repeats 5] [--T 10] [--save-every 1]
+
+OpenMP: Pinocchio's Eigen runs the larger matrix products of the full model's KKT system
+(49 kept rows) on several threads; on a busy two-core machine one ``forwardDynamics`` call
+then takes 10-30 ms instead of ~70 us. The script sets ``OMP_NUM_THREADS=1`` unless it is
+already set (``OMP_NUM_THREADS=2 python benchmarks/reduced_vs_full.py`` measures the
+multi-threaded case); the value used is printed.
 """
 from __future__ import annotations
 
-import argparse
-import math
-import statistics
-import time
+import os
 
-import numpy as np
-import pinocchio as pin
+os.environ.setdefault("OMP_NUM_THREADS", "1")   # before pinocchio loads its OpenMP runtime
 
-from pin_nh import get_scene, simulate
-from pin_nh.constraints import RollingContact, VelocityConstraint
-from pin_nh.dynamics import ConstrainedSystem
-from pin_nh.expressions import compile_expression
-from pin_nh.model import Robot, full_configuration
+import argparse  # noqa: E402
+import math  # noqa: E402
+import statistics  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+
+from pin_nh import get_scene, simulate  # noqa: E402
+from pin_nh.constraints import RollingContact, VelocityConstraint  # noqa: E402
+from pin_nh.dynamics import ConstrainedSystem  # noqa: E402
+from pin_nh.expressions import compile_expression  # noqa: E402
+from pin_nh.model import Robot, full_configuration  # noqa: E402
 
 
 def full_system(scene):
@@ -145,7 +155,8 @@ def main(argv=None):
     s_r, s_f = trajs["reduced"].summary, trajs["full"].summary
 
     print(f"TIAGo, scene tiago_base: {st['integrator']} dt={st['dt']:g} T={args.T:g} {st['stabilizer']} "
-          f"(metric {st['metric']}), save_every={args.save_every}, {args.repeats} repeats (interleaved)")
+          f"(metric {st['metric']}), save_every={args.save_every}, {args.repeats} repeats (interleaved), "
+          f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}")
     print(f"{'model':8s} {'nv':>3s} {'rows':>4s} {'rank':>4s} {'load [s]':>9s} {'median us/step':>15s} "
           f"{'min':>8s} {'max':>8s} {'max residual':>13s}")
     for k, s, load in (("reduced", s_r, load_reduced), ("full", s_f, load_full)):
