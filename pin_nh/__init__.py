@@ -4,6 +4,14 @@ Constraints B(q) v + c(q, t) = 0 (rolling wheels, skates, or written down litera
 enforced by Baumgarte stabilization (Eq. 3) or by the velocity correction (Eq. 14/16) after
 every step of any integrator, optionally with energy rescaling to H0 + W (Eq. 17b).
 """
+import os
+
+# Eigen inside Pinocchio parallelises matrix products with OpenMP. For the small, repeated
+# products of a simulation step the thread hand-off costs far more than it saves (a TIAGo
+# forwardDynamics call with 49 rows: 60 us on one thread, 8-30 ms with the default on a busy
+# 2-core machine). One thread unless the user chose otherwise; this only takes effect when
+# pin_nh is imported before pinocchio.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 from .constraints import RollingContact, SkateContact, VelocityConstraint
 from .dynamics import ConstrainedSystem
 from .errors import ConstraintError, InputError, ModelError, PinNhError, SceneError

@@ -267,7 +267,7 @@ class ConstrainedSystem:
             if self.rank == 0:
                 return v.copy()
             B, c, _ = self._kept()
-            if mass and self.rows is None and not self.rheonomic:
+            if mass and not self.rheonomic:     # kept rows are independent: Cholesky is safe
                 v_new = pin.impulseDynamics(self.model, self.data, v, B, 0.0, 0.0).copy()
             else:
                 r = B @ v + c
