@@ -320,19 +320,26 @@ def test_identical_runs_give_identical_files(wheel, tmp_path):
 
 def _start_cli(out, cwd):
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    # a shell's background job inherits SIGINT ignored; give the child the default disposition
     return subprocess.Popen([sys.executable, "-m", "pin_nh", "run", "rolling_wheel", "--T", "100000",
                              "--dt", "0.01", "--save-every", "10", "--quiet", "--out", str(out)],
-                            cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_interrupted_cli_run_writes_a_complete_trajectory(sig, tmp_path):
     out = tmp_path / "out"
     p = _start_cli(out, tmp_path)
-    time.sleep(4.0)                   # past start-up (imports, scene), into the run
-    assert p.poll() is None, p.communicate()
-    p.send_signal(sig)
-    _, err = p.communicate(timeout=60)
+    try:
+        time.sleep(4.0)               # past start-up (imports, scene), into the run
+        assert p.poll() is None, p.communicate()
+        p.send_signal(sig)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
     assert p.returncode == 1, err
     traj = Trajectory.load(out)
     assert traj.status == "interrupted" and "interrupted at t = " in traj.message
