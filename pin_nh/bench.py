@@ -35,7 +35,7 @@ results.json schema (``SCHEMA_VERSION``)::
                                        "description": str},
                         "T": float, "save_dt": float, "q0": [...], "v0": [...] (consistent),
                         "observed_orders": [{"line", "integrator", "nominal", "observed",
-                                              "dts": [...]}],
+                                              "dts": [...], "observed_v", "dts_v"}],
                         "points": [POINT, ...]}},
      "peers": {"mujoco": {...} | {"skipped": reason}}}
 
@@ -525,23 +525,27 @@ def lines_of(points):
     return out
 
 
+def _slope(pts, key, floor):
+    ok = sorted((p for p in pts if p["status"] == "ok" and floor < p[key] < 1.0), key=lambda p: p["dt"])[:3]
+    if len(ok) < 2:
+        return None, [p["dt"] for p in ok]
+    return float(np.polyfit(np.log([p["dt"] for p in ok]), np.log([p[key] for p in ok]), 1)[0]), [p["dt"] for p in ok]
+
+
 def observed_orders(points, floor=1e-10):
-    """Slope of log q_error vs log dt of each fixed-step line over its finest three step sizes
-    (runs that finished, errors above ``floor`` where round-off takes over)."""
+    """Slopes of log error vs log dt of each fixed-step line over its finest three step sizes
+    whose runs finished with errors in (``floor``, 1): ``observed`` from q_error,
+    ``observed_v`` from v_error (round-off in the configuration, which grows with the number
+    of steps, can flatten the first before the second)."""
     rows = []
     for line, pts in lines_of(points).items():
         integ = pts[0]["integrator"]
         if integ not in NOMINAL_ORDER:
             continue
-        ok = sorted((p for p in pts if p["status"] == "ok" and floor < p["q_error"] < 1.0), key=lambda p: p["dt"])
-        use = ok[:3]
-        obs = None
-        if len(use) >= 2:
-            x = np.log([p["dt"] for p in use])
-            y = np.log([p["q_error"] for p in use])
-            obs = float(np.polyfit(x, y, 1)[0])
+        obs, dts = _slope(pts, "q_error", floor)
+        obs_v, dts_v = _slope(pts, "v_error", floor)
         rows.append({"line": line, "integrator": integ, "nominal": NOMINAL_ORDER[integ], "observed": obs,
-                     "dts": [p["dt"] for p in use]})
+                     "dts": dts, "observed_v": obs_v, "dts_v": dts_v})
     return rows
 
 
@@ -701,11 +705,15 @@ def markdown(results) -> str:
                     step = f"dt={p['dt']:g}" if p["rtol"] is None else f"rtol={p['rtol']:g}"
                     cells += [f"{p['line']} ({step}): {_fmt(p['q_error'])}", f"{p['cpu_time_s']:.3f}"]
             out.append(f"| {target:.0e} | " + " | ".join(cells) + " |")
-        out += ["", "### Observed orders (slope of log q error vs log dt, finest three finished step sizes)", "",
-                "| line | nominal | observed | dts |", "|---|---|---|---|"]
+        out += ["", "### Observed orders", "",
+                "Slope of log error vs log dt over the finest three step sizes whose runs finished with an error "
+                "between 1e-10 and 1.", "",
+                "| line | nominal | from q error | dts | from v error | dts |", "|---|---|---|---|---|---|"]
         for r in sc["observed_orders"]:
             obs = "—" if r["observed"] is None else f"{r['observed']:.2f}"
-            out.append(f"| {r['line']} | {r['nominal']} | {obs} | {', '.join(f'{d:g}' for d in r['dts'])} |")
+            obs_v = "—" if r.get("observed_v") is None else f"{r['observed_v']:.2f}"
+            out.append(f"| {r['line']} | {r['nominal']} | {obs} | {', '.join(f'{d:g}' for d in r['dts'])} | "
+                       f"{obs_v} | {', '.join(f'{d:g}' for d in r.get('dts_v', []))} |")
         out += ["", "### All runs", "",
                 "| line | dt / rtol | status | steps | rhs | CPU [s] | q error | v error | residual | energy error |",
                 "|---|---|---|---|---|---|---|---|---|---|"]

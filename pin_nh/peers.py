@@ -26,6 +26,7 @@ import pinocchio as pin
 
 from .errors import InputError
 
+LOST = 1.0   # a pose error this large (about a radian or a metre) means the motion is lost: not compared
 DTS_FULL = (0.01, 0.005, 0.002, 0.001, 5e-4, 2e-4, 1e-4)
 DTS_QUICK = (0.005, 0.001, 2e-4)
 SETTINGS = {
@@ -193,8 +194,12 @@ def compare(peer_points, pin_points):
     ok_pin = [p for p in pin_points if p["status"] == "ok" and "pose_error" in p]
     rows = []
     for m in peer_points:
-        row = {"setting": m["setting"], "dt": m["dt"], "pose_error": m["pose_error"], "cpu_time_s": m["cpu_time_s"]}
+        row = {"setting": m["setting"], "dt": m["dt"], "pose_error": m["pose_error"], "cpu_time_s": m["cpu_time_s"],
+               "lost": bool(m["pose_error"] >= LOST)}
         for key, fixed in (("pin_nh", False), ("pin_nh_fixed_step", True)):
+            if row["lost"]:
+                row[key], row[f"mujoco_faster_than_{key}"] = None, None
+                continue
             cand = [p for p in ok_pin if p["pose_error"] <= m["pose_error"] and not (fixed and p["rtol"] is not None)]
             best = min(cand, key=lambda p: p["cpu_time_s"]) if cand and m["status"] == "ok" else None
             row[key] = _summary(best)
@@ -230,7 +235,8 @@ def markdown_section(peers, results):
         for key in ("pin_nh", "pin_nh_fixed_step"):
             b = r.get(key)
             if b is None:
-                cells += ["none reaches it" if p["status"] == "ok" else p["status"], ""]
+                why = "motion lost (pose error >= 1)" if r["lost"] else "none reaches it"
+                cells += [why if p["status"] == "ok" else p["status"], ""]
             else:
                 step = f"dt={b['dt']:g}" if b["rtol"] is None else f"rtol={b['rtol']:g}"
                 who = "MuJoCo faster" if r[f"mujoco_faster_than_{key}"] else "pin_nh faster"
