@@ -49,6 +49,7 @@ results.json schema (``SCHEMA_VERSION``)::
              and for scenes with a body measure (rolling_disk): "body_joint", "pose_error",
              "twist_error" (see :func:`body_errors`)}
 
+Numbers that are not finite (a diverged run's error) are written as null.
 ``skipped`` maps default scenes missing from the installation to the reason. The peer entry
 is described in :mod:`pin_nh.peers` (``points`` of MuJoCo runs with ``pose_error``,
 ``twist_error``, ``max_slip``, ``median_slip``, ``max_penetration``, ``cpu_time_s``; and
@@ -618,7 +619,7 @@ def plot_scene(name, points, out, peer=None):
     axes[0].legend(fontsize=5.5, ncol=2, loc="best")
     fig.tight_layout()
     paths.append(out / f"{name}_work_precision.png")
-    fig.savefig(paths[-1], dpi=100)
+    fig.savefig(paths[-1], dpi=90)
     plt.close(fig)
 
     rep = _representative(points)
@@ -649,7 +650,7 @@ def plot_scene(name, points, out, peer=None):
         fig.suptitle(f"{name}: {ylabel} over time")
         fig.tight_layout()
         paths.append(out / f"{name}_{fname}.png")
-        fig.savefig(paths[-1], dpi=90)
+        fig.savefig(paths[-1], dpi=80)
         plt.close(fig)
     return paths
 
@@ -793,15 +794,32 @@ def bench(scenes=DEFAULT_SCENES, out="bench", quick=False, executor="process", s
     return results
 
 
+def _strict(o):
+    """JSON-ready copy: non-finite numbers become null (strict JSON has no NaN/Infinity)."""
+    if isinstance(o, dict):
+        return {k: _strict(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_strict(v) for v in o]
+    if isinstance(o, (float, np.floating)):
+        return float(o) if math.isfinite(o) else None
+    if isinstance(o, np.ndarray):
+        return _strict(o.tolist())
+    if isinstance(o, Reference):
+        return {"kind": o.kind, "description": o.description}
+    return o
+
+
 def write(results, out, plots=True):
     out = Path(out)
-    text = json.dumps(results, indent=1, default=json_default, allow_nan=True)
+    text = json.dumps(_strict(results), separators=(",", ":"), default=json_default, allow_nan=False)
     _atomic_write(out / "results.json", (text + "\n").encode())
+    os.chmod(out / "results.json", 0o644)
     if plots:
         peer = results.get("peers", {}).get("mujoco", {})
         for name, sc in results["scenes"].items():
             plot_scene(name, sc["points"], out, peer=peer if peer.get("scene") == name else None)
     _atomic_write(out / "report.md", markdown(results).encode())
+    os.chmod(out / "report.md", 0o644)
 
 
 # --------------------------------------------------------------------------------------------
