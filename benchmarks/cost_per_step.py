@@ -8,13 +8,21 @@ Prints (medians over R repeats, CPU time by ``time.process_time``):
    divided by one bare ``pin.aba`` call on the same model (target <= 6);
 2. the velocity-correction overhead: AB3 step with it / AB3 step without it (target <= 1.2);
 3. per-step time of AB3 + velocity correction against nv for every built-in scene, and for
-   scenes with locked joints also the full model (``lock_joints`` removed), written as
+   scenes with locked joints also the full model (``lock_joints`` removed: those joints move
+   freely, unactuated; only the cost matters here), saving every 100th state, written as
    ``cost_vs_nv.png`` and ``cost_per_step.json`` into DIR;
 4. with ``--profile``, the top entries of a cProfile of the wheel's loop.
+
+``OMP_NUM_THREADS`` is set to 1 unless already set: ``process_time`` counts every thread, and
+Eigen's OpenMP products on a shared two-core machine would time the machine, not pin_nh.
 """
 from __future__ import annotations
 
-import argparse
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")   # one thread, as in every timing here (before pinocchio loads)
+
+import argparse  # noqa: E402 - after the thread setting
 import cProfile
 import io
 import json
@@ -76,6 +84,7 @@ def profile_wheel(steps, top=15):
     pr.disable()
     s = io.StringIO()
     pstats.Stats(pr, stream=s).sort_stats("tottime").print_stats(top)
+    pstats.Stats(pr, stream=s).sort_stats("cumulative").print_stats(top)
     return s.getvalue()
 
 
@@ -141,8 +150,8 @@ def main(argv=None):
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(7, 4.5))
     rows = sorted(rows, key=lambda r: r["nv"])
-    ax.loglog([r["nv"] for r in rows], [r["step_s"] * 1e6 for r in rows], "o-", label="AB3 + velocity correction, per step")
-    ax.loglog([r["nv"] for r in rows], [r["aba_s"] * 1e6 for r in rows], "s--", label="one bare pin.aba call")
+    ax.loglog([r["nv"] for r in rows], [r["step_s"] * 1e6 for r in rows], "o", label="AB3 + velocity correction, per step")
+    ax.loglog([r["nv"] for r in rows], [r["aba_s"] * 1e6 for r in rows], "s", label="one bare pin.aba call")
     for r in rows:
         ax.annotate(r["scene"], (r["nv"], r["step_s"] * 1e6), fontsize=7, xytext=(3, 3), textcoords="offset points")
     ax.set_xlabel("nv")
