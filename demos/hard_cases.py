@@ -282,6 +282,21 @@ def redundant(rep):
     rep.section("3. Redundant and inconsistent contacts (AB3, h = 0.01, 2 s)",
                 "Rank of B from the rank-revealing QR; min-norm multipliers over all rows at the last step.")
     rep.table(["case", "status", "rows", "rank", "max residual", "max |lambda|", "finite", "warning"], rows)
+    rows = []
+    for delta in (0.0, 1e-2, 1e-3, 1e-4, 1e-6, 1e-8, 1e-10, 1e-12):
+        tr = T_HARD.near_ackermann_car(delta).run(T=2.0)
+        s = tr.summary
+        rows.append([f"{delta:g}", tr.status, tr.message or "-", f"{s['constraint_rank']}",
+                     f"{s['condition']['B_Minv_Bt']['max']:.3g}", e(s["max_constraint_residual_after_start"]),
+                     f"{np.abs(tr.v[-1]).max():.3g}"])
+    rep.section("3b. Car steering off Ackermann by delta (right wheel), 2 s",
+                "delta >= 1e-3: four independent contacts, rank 7 = nv, the car cannot move (v -> 0). "
+                "1e-8 <= delta <= 1e-4: rows dependent to ~delta, cond(B M^-1 B^T) ~ 1e18 delta^2 above "
+                "max_condition = 1e10, the run stops at t = 0 with the diagnostic. delta <= 1e-10: below the "
+                "rank tolerance (1e-10) the rows count as dependent (rank 6): the car moves, and the dropped "
+                "row is violated by ~delta |v| (the residual column).")
+    rep.table(["delta [rad]", "status", "message", "rank", "max cond B M^-1 B^T", "max residual",
+               "max |v| at the end"], rows)
 
 
 # --- 4. singular configurations -------------------------------------------------------------

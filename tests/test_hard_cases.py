@@ -163,6 +163,31 @@ def test_redundant_and_inconsistent_contacts(case):
         assert np.abs(traj.v[1:]).max() <= 1e-12 and s["warnings"]
 
 
+def near_ackermann_car(delta):
+    """The car scene with its right steering angle off the Ackermann value by ``delta`` rad."""
+    import tomllib
+    doc = tomllib.loads((robots_dir() / "car" / "car.toml").read_text())
+    doc["initial"]["q"]["steering_right_joint"] += delta
+    return load_scene(doc, name=f"car_ackermann_{delta:g}")
+
+
+@pytest.mark.parametrize("delta", [1e-2, 1e-6])
+def test_near_ackermann_steering(delta):
+    """Off by 1e-2 rad the contacts are independent (rank 7 = nv) and the car is stuck; off by
+    1e-6 the rows are dependent to 1e-6: cond(B M⁻¹ Bᵀ) ~ 1e14, the run stops at once and says so."""
+    traj = near_ackermann_car(delta).run(T=1.0)
+    s = traj.summary
+    assert finite(traj) and s["constraint_rank"] == 7
+    if delta == 1e-2:
+        assert traj.status == "ok" and np.abs(traj.v[1:]).max() <= 1e-12 and s["warnings"]
+        assert 1e5 < s["condition"]["B_Minv_Bt"]["max"] < 1e10
+    else:
+        assert traj.status == "diverged" and len(traj) == 1
+        assert traj.message.startswith("ill-conditioned at t = 0 (step 0): cond(B M^-1 B^T) = ")
+        assert s["condition"]["stopped_on"]["matrix"] == "B_Minv_Bt"
+        assert s["condition"]["B_Minv_Bt"]["max"] > 1e12
+
+
 # --- 4. singular configurations -------------------------------------------------------------
 
 def test_disk_falling_flat_stops_naming_time_and_condition_number(tmp_path):
@@ -175,7 +200,8 @@ def test_disk_falling_flat_stops_naming_time_and_condition_number(tmp_path):
     assert "ill-conditioned at t = " in traj.message and "cond(M) = " in traj.message
     cond = traj.summary["condition"]
     assert cond["stopped_on"]["matrix"] == "M" and cond["stopped_on"]["value"] > 1e6
-    assert cond["M"]["max"] <= 1e6 and cond["M"]["min"] >= 1.0
+    assert cond["M"]["max"] == cond["stopped_on"]["value"] and cond["M"]["min"] >= 1.0   # the last saved state
+    assert cond["M"]["t_at_max"] == traj.t[-1]
     t_stop = float(traj.message.split("t = ")[1].split()[0])
     assert t_stop == pytest.approx(traj.t[-1], abs=2e-3) and t_stop < 5.0
     assert 1.4 < abs(traj.q[-1, lean]) < math.pi / 2          # just before flat
