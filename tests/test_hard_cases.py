@@ -19,10 +19,10 @@ import pinocchio as pin
 import pytest
 
 from conftest import coaxial_base_model
-from pin_nh.constraints import RollingContact, SkateContact
+from pin_nh.constraints import RollingContact, SkateContact, VelocityConstraint
 from pin_nh.dynamics import ConstrainedSystem
 from pin_nh.errors import ConstraintError
-from pin_nh.model import robots_dir
+from pin_nh.model import Robot, robots_dir
 from pin_nh.references import rolling_wheel_consistent_velocity
 from pin_nh.scene import get_scene, load_scene
 from pin_nh.simulate import simulate
@@ -335,6 +335,24 @@ def test_diverged_run_keeps_a_complete_loadable_trajectory(wheel, tmp_path):
     assert back.summary["message"] == traj.message
     for k, a in traj.arrays().items():
         assert np.array_equal(a, getattr(back, k))
+
+
+@pytest.mark.parametrize("stabilizer", ["velocity_correction", "baumgarte", "none"])
+def test_nan_from_user_constraint_stops_the_run_and_nothing_nan_is_kept(stabilizer, tmp_path):
+    """A literal B(q, t) that turns NaN at t > 0.5: the run stops there as diverged."""
+    robot = Robot("builtin:rolling_wheel")
+
+    def B(qs, t):                       # the paper's B, q = [x y θ φ], poisoned after t = 0.5
+        k = math.nan if t > 0.5 else 1.0
+        return [[1.0, 0.0, -math.cos(qs[3]) * k, 0.0], [0.0, 1.0, -math.sin(qs[3]), 0.0]]
+
+    system = ConstrainedSystem(robot, [VelocityConstraint(robot, B, joints=["x", "y", "theta", "phi"])])
+    traj = simulate(system, np.zeros(4), np.array([1.0, 0.0, 1.0, 0.0]), T=2.0, dt=0.01, integrator="rk4",
+                    stabilizer=stabilizer)
+    assert traj.status == "diverged" and "non-finite" in traj.message and "t = 0.5" in traj.message
+    assert finite(traj) and traj.t[-1] == pytest.approx(0.49)
+    traj.save(tmp_path)
+    assert Trajectory.load(tmp_path).status == "diverged"
 
 
 def test_identical_runs_give_identical_files(wheel, tmp_path):
