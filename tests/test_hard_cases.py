@@ -355,6 +355,22 @@ def test_nan_from_user_constraint_stops_the_run_and_nothing_nan_is_kept(stabiliz
     assert Trajectory.load(tmp_path).status == "diverged"
 
 
+def test_save_interrupted_midway_keeps_the_previous_file(wheel, tmp_path, monkeypatch):
+    """Atomic writes: a save killed before its rename leaves the old file whole and no debris."""
+    wheel.run(T=1.0).save(tmp_path)
+    before = (tmp_path / "trajectory.npz").read_bytes()
+
+    def interrupted(fd):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "fsync", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        wheel.run(T=2.0).save(tmp_path)
+    assert (tmp_path / "trajectory.npz").read_bytes() == before
+    assert sorted(os.listdir(tmp_path)) == ["summary.json", "trajectory.npz"]
+    assert len(Trajectory.load(tmp_path)) == 101
+
+
 def test_identical_runs_give_identical_files(wheel, tmp_path):
     for d in ("a", "b"):
         wheel.run(T=2.0).save(tmp_path / d)
