@@ -10,7 +10,8 @@ Eq. 17b), scores each run against the scene's reference and writes
 * per scene ``SCENE_work_precision.png`` (log error vs log CPU time, one line per
   integrator + stabilizer; error vs dt beside it), ``SCENE_residual.png`` and
   ``SCENE_energy.png`` (residual and energy error vs time at one step size),
-* the MuJoCo comparison on the rolling disk (:mod:`pin_nh.peers`) when mujoco is installed.
+* the MuJoCo and PyBullet comparisons on the rolling disk (:mod:`pin_nh.peers`) when they are
+  installed.
 
 Every method starts from the same *consistent* initial state: the scene's velocity projected
 onto {B v + c = 0} in the mass metric (Eq. 16). The velocity correction would do that itself at
@@ -37,7 +38,7 @@ results.json schema (``SCHEMA_VERSION``)::
                         "observed_orders": [{"line", "integrator", "nominal", "observed",
                                               "dts": [...], "observed_v", "dts_v"}],
                         "points": [POINT, ...]}},
-     "peers": {"mujoco": {...} | {"skipped": reason}}}
+     "peers": {"mujoco" | "pybullet": {...} | {"skipped": reason}}}
 
     POINT = {"scene", "line", "integrator", "stabilizer", "gamma", "metric", "energy",
              "dt" (fixed step; scipy: largest step), "rtol", "atol" (scipy only, else null),
@@ -578,7 +579,7 @@ def _stab_label(line):
     return line.split(" + ", 1)[1]
 
 
-def plot_scene(name, points, out, peer=None):
+def plot_scene(name, points, out, peers=None):
     """Work-precision (q error vs CPU time; q error vs dt), residual and energy plots.
 
     Colour = integrator, marker = stabilizer; scipy's methods dashed. The residual and energy
@@ -603,14 +604,18 @@ def plot_scene(name, points, out, peer=None):
         if pts[0]["rtol"] is None:
             axes[1].loglog([p["dt"] for p in ok], [p["q_error"] for p in ok], ls, color=c, marker=m, ms=4, lw=1,
                            mfc="none")
-    if peer and peer.get("points"):
-        for setting, ls in zip(dict.fromkeys(p["setting"] for p in peer["points"]), (":", "-.")):
+    from .peers import NAMES
+    styles = iter([("k", ":"), ("k", "-."), ("0.5", ":"), ("0.5", "-.")])
+    for peer in peers or []:
+        for setting in dict.fromkeys(p["setting"] for p in peer["points"]):
+            color, ls = next(styles, ("0.7", ":"))
             pp = [p for p in peer["points"] if p["status"] == "ok" and p["setting"] == setting]
-            axes[0].loglog([p["cpu_time_s"] for p in pp], [p["pose_error"] for p in pp], ls, color="k", marker="x",
-                           lw=1.5, label=f"MuJoCo {setting} (pose error of the disk)")
-            axes[1].loglog([p["dt"] for p in pp], [p["pose_error"] for p in pp], ls, color="k", marker="x", lw=1.5)
+            label = f"{NAMES.get(peer['peer'], peer['peer'])} {setting} (pose error of the disk)"
+            axes[0].loglog([p["cpu_time_s"] for p in pp], [p["pose_error"] for p in pp], ls, color=color,
+                           marker="x", lw=1.5, label=label)
+            axes[1].loglog([p["dt"] for p in pp], [p["pose_error"] for p in pp], ls, color=color, marker="x", lw=1.5)
     axes[0].set_xlabel("CPU time of the integration loop [s]")
-    axes[0].set_ylabel("max_k ‖q(t_k) ⊖ q_ref(t_k)‖" + (" (MuJoCo: disk pose error)" if peer else ""))
+    axes[0].set_ylabel("max_k ‖q(t_k) ⊖ q_ref(t_k)‖" + (" (peers: disk pose error)" if peers else ""))
     axes[0].set_title(f"{name}: work-precision (colour: integrator, marker: stabilizer)")
     axes[1].set_xlabel("dt [s]")
     axes[1].set_title("error vs step size (fixed-step methods)")
@@ -781,14 +786,16 @@ def bench(scenes=DEFAULT_SCENES, out="bench", quick=False, executor="process", s
         pts = [r for r in res if r["scene"] == _load(name)[0].name]
         results["scenes"][_load(name)[0].name] = dict(header, observed_orders=observed_orders(pts), points=pts)
     if peers:
-        from .peers import mujoco_disk_comparison
+        from .peers import PEERS, disk_comparison
         disk = "rolling_disk"
-        if disk in headers:
-            results["peers"] = {"mujoco": mujoco_disk_comparison(_load(disk)[0], headers[disk], refs[disk],
-                                                                 results["scenes"][disk]["points"], quick=quick,
-                                                                 repeat=repeat)}
-        else:
-            results["peers"] = {"mujoco": {"skipped": "the rolling_disk scene is not part of this run"}}
+        results["peers"] = {}
+        for peer in PEERS:
+            if disk in headers:
+                results["peers"][peer] = disk_comparison(peer, _load(disk)[0], headers[disk], refs[disk],
+                                                         results["scenes"][disk]["points"], quick=quick,
+                                                         repeat=repeat)
+            else:
+                results["peers"][peer] = {"skipped": "the rolling_disk scene is not part of this run"}
     results["wall_time_s"] = time.perf_counter() - wall0
     write(results, out, plots=plots)
     return results
@@ -815,9 +822,9 @@ def write(results, out, plots=True):
     _atomic_write(out / "results.json", (text + "\n").encode())
     os.chmod(out / "results.json", 0o644)
     if plots:
-        peer = results.get("peers", {}).get("mujoco", {})
         for name, sc in results["scenes"].items():
-            plot_scene(name, sc["points"], out, peer=peer if peer.get("scene") == name else None)
+            peers = [m for m in results.get("peers", {}).values() if m.get("scene") == name]
+            plot_scene(name, sc["points"], out, peers=peers)
     _atomic_write(out / "report.md", markdown(results).encode())
     os.chmod(out / "report.md", 0o644)
 
@@ -859,8 +866,7 @@ def cmd_bench(args):
             print(f"{name}: {len(sc['points'])} runs ({sc['reference']['kind']} reference); {msg}")
         for name, why in res["skipped"].items():
             print(f"{name}: skipped ({why})")
-        m = res.get("peers", {}).get("mujoco")
-        if m is not None:
-            print("mujoco: " + (m["skipped"] if "skipped" in m else f"{len(m['points'])} runs on {m['scene']}"))
+        for peer, m in res.get("peers", {}).items():
+            print(f"{peer}: " + (m["skipped"] if "skipped" in m else f"{len(m['points'])} runs on {m['scene']}"))
         print(f"wrote {Path(args.out) / 'results.json'}, report.md and plots in {res['wall_time_s']:.1f} s")
     return 0

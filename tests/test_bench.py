@@ -147,7 +147,7 @@ def test_mujoco_disk_beside_pin_nh():
         assert p["series"]["pose_error"][0] < 1e-9          # same initial state as pin_nh
         assert 0 < p["max_slip"] and math.isfinite(p["pose_error"])
     # pin_nh's fixed-step runs converge, MuJoCo's soft contact leaves a floor above them
-    assert res["comparison"]["pin_nh_best_pose_error"] < 1e-6 < res["comparison"]["mujoco_best_pose_error"]
+    assert res["comparison"]["pin_nh_best_pose_error"] < 1e-6 < res["comparison"]["peer_best_pose_error"]
     assert len(res["comparison"]["rows"]) == len(res["points"])
     assert "MuJoCo" in "\n".join(peers.markdown_section({"mujoco": res}, {}))
 
@@ -162,3 +162,17 @@ def test_without_mujoco_the_peer_is_skipped_unless_ci(monkeypatch):
     monkeypatch.setenv("CI", "true")
     with pytest.raises(ImportError):
         peers.mujoco_disk_comparison(bench._load("rolling_disk")[0], header, ref, [], quick=True)
+
+
+def test_pybullet_disk_beside_pin_nh():
+    pytest.importorskip("pybullet", reason="pybullet is an optional peer (pip install pybullet)")
+    from pin_nh import peers
+    pts, header, ref = bench.sweep_points("rolling_disk", quick=True)
+    header = dict(header, T=1.0)
+    res = peers.disk_comparison("pybullet", bench._load("rolling_disk")[0], header, ref, [], quick=True)
+    assert res["peer"] == "pybullet" and len(res["points"]) == len(peers.DTS_QUICK)
+    for p in res["points"]:
+        assert p["status"] == "ok" and p["series"]["pose_error"][0] < 1e-6   # same initial state
+        assert p["max_slip"] > 0
+    errs = [p["pose_error"] for p in sorted(res["points"], key=lambda p: -p["dt"])]
+    assert errs[-1] < errs[0]                  # a smaller step helps, down to the contact model's floor
