@@ -315,13 +315,17 @@ def singular(rep):
             v0[sc.robot.v_slice("x")] = 0.3 * v_spin
         tr = simulate(sc.system(), sc.q0, v0, T=5.0, dt=0.001, integrator="rk4", max_condition=thr)
         lean = tr.q[:, il]
+        warn = [w.split(";")[0] for w in tr.summary["warnings"] if "contact point" in w]
         rows.append([label, tr.status, tr.message or "-", f"{np.abs(lean).max():.4f}", cond_max(tr),
-                     e(tr.summary["max_constraint_residual_after_start"]), "yes" if finite(tr) else "NO"])
+                     e(tr.summary["max_constraint_residual_after_start"]), "yes" if finite(tr) else "NO",
+                     warn[0] if warn else "-"])
     rep.section("4. Singular configurations: the rolling disk (RK4, h = 0.001, 5 s)",
                 "cond(M) ~ 100/(pi/2 - lean)^2: flat, the spin axis is the heading axis. The model has no "
-                "rim-ground contact, so past flat the disk would swing through the ground: the stop on "
-                "max_condition is what ends such a run, if a saved state falls close enough to flat.")
-    rep.table(["case", "status", "message", "max |lean|", "max cond M / BM^-1B^T", "max residual", "finite"], rows)
+                "rim-ground contact, so past flat the disk swings through the ground: the stop on "
+                "max_condition ends such a run if a saved state falls close enough to flat; otherwise the "
+                "summary warns when the contact point left the plane z = 0.")
+    rep.table(["case", "status", "message", "max |lean|", "max cond M / BM^-1B^T", "max residual", "finite",
+               "warning"], rows)
 
 
 # --- 5. large steps and long horizons -------------------------------------------------------

@@ -211,6 +211,20 @@ def test_disk_falling_flat_stops_naming_time_and_condition_number(tmp_path):
     assert back.status == "diverged" and back.summary["condition"]["stopped_on"]["matrix"] == "M"
 
 
+def test_disk_past_flat_is_reported():
+    """Without a tight max_condition the saved states may miss the narrow ill-conditioned band
+    around flat; the disk then swings through the ground (the constraint is velocity-level),
+    and the summary says when its contact point left the ground."""
+    sc = get_scene("rolling_disk")
+    traj = simulate(sc.system(), sc.q0, np.zeros(5), T=2.0, dt=0.001, integrator="rk4")
+    assert finite(traj)
+    (warning,) = [w for w in traj.summary["warnings"] if w.startswith("rolling(spin): contact point")]
+    assert "below the ground at t = 0.4" in warning
+    assert traj.summary["max_contact_height"] > 0.1
+    ok = get_scene("rolling_disk").run(T=1.0)             # the steady circle stays on the ground
+    assert ok.summary["max_contact_height"] < 1e-12 and not ok.summary["warnings"]
+
+
 def test_disk_slowing_spin_continues_with_conditions_recorded():
     """With some spin the disk leans further and recovers: cond(M) grows but stays moderate."""
     sc = get_scene("rolling_disk")
