@@ -72,7 +72,7 @@ class Report:
         widths = [max(len(str(x)) for x in col) for col in zip(header, *rows)]
         for r in [header] + rows:
             print("  ".join(str(x).ljust(w) for x, w in zip(r, widths)))
-        self.md.append("| " + " | ".join(header) + " |")
+        self.md.append("| " + " | ".join(h.replace("|", "\\|") for h in header) + " |")
         self.md.append("|" + "|".join("---" for _ in header) + "|")
         for r in rows:
             self.md.append("| " + " | ".join(str(x).replace("|", "\\|") for x in r) + " |")
@@ -192,12 +192,14 @@ def stability_map(rep, quick):
         maps[integ] = grid
     vc_rows = []
     for integ in ("ab3", "rk4"):
-        worst, fails = 0.0, []
+        worst, fails, phi_max = 0.0, [], 0.0
         for h in hs:
             tr = simulate(paper, sc.q0, sc.v0, T=600 * h, dt=h, integrator=integ)
-            worst = max(worst, tr.summary["max_constraint_residual_after_start"])
             if tr.status != "ok" or not finite(tr):
-                fails.append(f"h = {h:.3g}: {tr.message}")
+                fails.append(f"{h:.3g}")
+            else:
+                worst = max(worst, tr.summary["max_constraint_residual_after_start"])
+                phi_max = max(phi_max, np.abs(tr.q[:, sc.robot.q_slice("phi")]).max())
         vc_worst = max(vc_worst, worst)
         vc_fail += len(fails)
 
@@ -205,7 +207,7 @@ def stability_map(rep, quick):
             tr = simulate(paper, sc.q0, sc.v0, T=600 * h, dt=h, integrator=integ)
             return tr.status == "ok"
         h_vc = boundary(vc_ok, hs[0], 4.0) if fails or not vc_ok(4.0) else math.inf
-        vc_rows.append([integ, f"{len(hs)}", f"{len(fails)}", "; ".join(fails)[:90] or "-", e(worst),
+        vc_rows.append([integ, f"{len(hs)}", f"{len(fails)}", ", ".join(fails) or "-", e(worst), f"{phi_max:.0f}",
                         f"{h_vc:.4f} (h*·2 = {2 * h_vc:.3f})", f"{linear_boundary(integ, 0.0, 2.0):.4f}"])
     rows, curves = [], {}
     for integ, limit in (("ab3", AB3_LIMIT), ("rk4", RK4_LIMIT)):
@@ -228,9 +230,11 @@ def stability_map(rep, quick):
     rep.section("2b. Velocity correction on the same step sizes (independent of gamma)",
                 "Bounded = status ok. Its own limit (bisection) is the integrator's on the rolling motion "
                 "itself: the velocity (x', y') turns at phi' <= 2 rad/s, eigenvalues ±2i; last column: "
-                "the linear limit for h·(±2i).")
-    rep.table(["integrator", "step sizes", "failures", "which", "max residual", "bounded up to h*",
-               "linear limit h for ±2i"], vc_rows)
+                "the linear limit for h·(±2i) (phi' reaches 2 only briefly, so the measured limit is larger). "
+                "Max residual over the bounded runs: round-off of B at heading angles of hundreds of radians "
+                "(600 steps of up to 1 s), about eps·|phi|.")
+    rep.table(["integrator", "step sizes", "unbounded", "at h =", "max residual (bounded runs)", "max |phi| [rad]",
+               "bounded up to h*", "linear limit h for ±2i"], vc_rows)
     plot_map(hs, gammas, maps, curves, vc_rows)
     return maps
 
@@ -255,7 +259,7 @@ def plot_map(hs, gammas, maps, curves, vc_rows):
         ax.set_xlabel("step h [s]")
         vc = next(r for r in vc_rows if r[0] == integ)
         if vc[2] != "0":
-            ax.axvline(float(vc[5].split()[0]), color="tab:purple", lw=1.5,
+            ax.axvline(float(vc[6].split()[0]), color="tab:purple", lw=1.5,
                        label="velocity correction bounded left of this line")
         ax.set_title(f"{integ.upper()} + Baumgarte on the paper's wheel\n"
                      f"velocity correction: {vc[2]} of {vc[1]} step sizes unbounded", fontsize=10)
