@@ -590,7 +590,7 @@ def plot_scene(name, points, out, peers=None):
     paths = []
     lines = lines_of(points)
     stabs = list(dict.fromkeys(_stab_label(ln) for ln in lines))
-    fig, axes = plt.subplots(1, 2, figsize=(14, 6.5))
+    fig, axes = plt.subplots(1, 2, figsize=(17, 6.5))
     for line, pts in lines.items():
         ok = [p for p in pts if p["status"] == "ok" and p["q_error"] > 0]
         if not ok:
@@ -621,8 +621,9 @@ def plot_scene(name, points, out, peers=None):
     axes[1].set_title("error vs step size (fixed-step methods)")
     for ax in axes:
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=5.5, ncol=2, loc="best")
-    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.tight_layout(rect=(0, 0, 0.8, 1))
+    fig.legend(handles, labels, fontsize=6, ncol=1, loc="center left", bbox_to_anchor=(0.8, 0.5), frameon=False)
     paths.append(out / f"{name}_work_precision.png")
     fig.savefig(paths[-1], dpi=90)
     plt.close(fig)
