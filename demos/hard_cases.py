@@ -317,13 +317,13 @@ def singular(rep):
         if v_spin:
             v0[sc.robot.v_slice("spin")] = v_spin
             v0[sc.robot.v_slice("x")] = 0.3 * v_spin
-        tr = simulate(sc.system(), sc.q0, v0, T=5.0, dt=0.001, integrator="rk4", max_condition=thr)
+        tr = simulate(sc.system(), sc.q0, v0, T=5.0, dt=0.001, integrator="rk4", max_condition=thr, check_every=1)
         lean = tr.q[:, il]
         warn = [w.split(";")[0] for w in tr.summary["warnings"] if "contact point" in w]
         rows.append([label, tr.status, tr.message or "-", f"{np.abs(lean).max():.4f}", cond_max(tr),
                      e(tr.summary["max_constraint_residual_after_start"]), "yes" if finite(tr) else "NO",
                      warn[0] if warn else "-"])
-    rep.section("4. Singular configurations: the rolling disk (RK4, h = 0.001, 5 s)",
+    rep.section("4. Singular configurations: the rolling disk (RK4, h = 0.001, 5 s, check_every 1)",
                 "cond(M) ~ 100/(pi/2 - lean)^2: flat, the spin axis is the heading axis. The model has no "
                 "rim-ground contact, so past flat the disk swings through the ground: the stop on "
                 "max_condition ends such a run if a saved state falls close enough to flat; otherwise the "
@@ -365,6 +365,14 @@ def large_steps(rep, quick):
             rows.append([name, "yes" if energy else "no", long.status, f"{long.summary['steps']}",
                          f"{len(long)}", f"{nbytes / 1e6:.2f}", e(long.summary["max_constraint_residual_after_start"]),
                          e(drift(long)), f"{us_short:.1f} / {us_long:.1f} ({us_long / us_short:.2f})"])
+    wheel = get_scene("rolling_wheel")
+    cost = []
+    for ce in (1, 20, None):
+        runs = [simulate(wheel.system(), wheel.q0, wheel.v0, T=20.0, dt=0.01,
+                         check_every=ce if ce else 10 ** 9).summary["cpu_time_s"] for _ in range(5)]
+        cost.append(1e6 * float(np.median(runs)) / 2000)
+    rows.append(["rolling_wheel: cost of the diagnostics (save_every 1)", "-", "-", "2000", "2001", "-", "-", "-",
+                 f"check_every 1: {cost[0]:.1f}, 20 (default): {cost[1]:.1f}, none: {cost[2]:.1f}"])
     rep.section(f"5b. Long horizons: {n_long} AB3 steps (h = 0.002), --save-every {K}",
                 f"Cost per step (CPU) of a run 10x shorter vs the full run: equal cost means no growth with time.")
     rep.table(["scene", "rescaling", "status", "steps", "saved states", "MB kept", "max residual", "energy drift",

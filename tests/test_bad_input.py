@@ -159,7 +159,8 @@ def test_api_exception_types():
             simulate(system, q, v, T=1.0, dt=0.1)
     for kw, what in [({"T": 0.0}, "T"), ({"T": -1.0}, "T"), ({"dt": 0.0}, "dt"), ({"dt": -1.0}, "dt"),
                      ({"dt": math.nan}, "dt"), ({"dt": 2.0}, "dt <= T"), ({"save_every": 0}, "save_every"),
-                     ({"save_every": 1.5}, "save_every"), ({"integrator": "ab4"}, "ab3"),
+                     ({"save_every": 1.5}, "save_every"), ({"check_every": 0}, "check_every"),
+                     ({"integrator": "ab4"}, "ab3"),
                      ({"integrator": "scipy:Euler"}, "DOP853"), ({"stabilizer": "x"}, "baumgarte"),
                      ({"metric": "l2"}, "euclidean"), ({"stabilizer": "baumgarte", "gamma": math.inf}, "gamma")]:
         args = {"T": 1.0, "dt": 0.1, **kw}

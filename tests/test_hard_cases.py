@@ -195,7 +195,8 @@ def test_disk_falling_flat_stops_naming_time_and_condition_number(tmp_path):
     singular: cond(M) ~ 1/(π/2 - lean)². The run stops at the threshold, with a diagnostic."""
     sc = get_scene("rolling_disk")
     lean = sc.robot.q_slice("lean").start
-    traj = simulate(sc.system(), sc.q0, np.zeros(5), T=5.0, dt=0.001, integrator="rk4", max_condition=1e6)
+    traj = simulate(sc.system(), sc.q0, np.zeros(5), T=5.0, dt=0.001, integrator="rk4", max_condition=1e6,
+                    check_every=1)     # the band cond(M) > 1e6 is ~2 steps wide
     assert traj.status == "diverged"
     assert "ill-conditioned at t = " in traj.message and "cond(M) = " in traj.message
     cond = traj.summary["condition"]
