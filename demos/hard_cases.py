@@ -457,12 +457,10 @@ def _cli_message(argv):
 
 def bad_input(rep):
     rows = []
-    base = T_BAD.WHEEL_TOML.read_text()
     with tempfile.TemporaryDirectory() as tmp:
-        for i, (case, old, new, _) in enumerate(T_BAD.SCENE_EDITS):
-            path = Path(tmp) / f"case{i}.toml"
-            path.write_text(base.replace(old, new, 1))
-            rc, msg, n = _cli_message(["run", str(path), "--quiet", "--out", str(Path(tmp) / "out")])
+        paths = T_BAD.write_bad_scenes(Path(tmp))
+        for case, old, new, _ in T_BAD.SCENE_EDITS:
+            rc, msg, n = _cli_message(["run", str(paths[case]), "--quiet", "--out", str(Path(tmp) / "out")])
             rows.append([f"scene: {case}", f"`{new.splitlines()[-1][:40]}`", rc, msg.replace(tmp, "<dir>")])
         for argv in (["rolling_whel"], ["rolling_wheel", "--integrator", "ab4"],
                      ["rolling_wheel", "--stabilizer", "baumgarten"], ["rolling_wheel", "--dt", "0"],

@@ -46,6 +46,8 @@ SCENE_EDITS = [
     ("misspelled contact key", "radius = 1.0", "radius = 1.0\nradious = 1.0", ["'radious'", "radius"]),
     ("misspelled table", "[stabilizer]", "[stabiliser]", ["'stabiliser'", "stabilizer"]),
     ("missing URDF", 'builtin = "rolling_wheel"', 'urdf = "missing.urdf"', ["not found", "missing.urdf"]),
+    ("malformed URDF", 'builtin = "rolling_wheel"', 'urdf = "broken.urdf"', ["broken.urdf", "not valid XML"]),
+    ("not a URDF", 'builtin = "rolling_wheel"', 'urdf = "norobot.urdf"', ["<notarobot>", "<robot>"]),
     ("unknown builtin", 'builtin = "rolling_wheel"', 'builtin = "rolling_whel"', ["'rolling_whel'", "rolling_wheel"]),
     ("__import__", '"2*cos(t)"', '"__import__(\'os\').system(\'ls\')"', ["torque.theta", "not allowed", "allowed: sin"]),
     ("attribute access", '"2*cos(t)"', '"t.real"', ["Attribute", "not allowed"]),
@@ -60,9 +62,14 @@ SCENE_EDITS = [
 ]
 
 
-@pytest.fixture(scope="module")
-def bad_scenes(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("bad_scenes")
+# files next to the scenes, for the URDF cases
+URDF_FILES = {"broken.urdf": '<robot name="x"><link name="a"></robot', "norobot.urdf": "<notarobot/>"}
+
+
+def write_bad_scenes(folder):
+    """The SCENE_EDITS scene files (and URDF_FILES) in ``folder``: {case: path}."""
+    for name, text in URDF_FILES.items():
+        (folder / name).write_text(text)
     base = WHEEL_TOML.read_text()
     paths = {}
     for i, (case, old, new, _) in enumerate(SCENE_EDITS):
@@ -70,6 +77,11 @@ def bad_scenes(tmp_path_factory):
         paths[case] = folder / f"case{i}.toml"
         paths[case].write_text(base.replace(old, new, 1))
     return paths
+
+
+@pytest.fixture(scope="module")
+def bad_scenes(tmp_path_factory):
+    return write_bad_scenes(tmp_path_factory.mktemp("bad_scenes"))
 
 
 def run_cli(capsys, *argv, out=None):
@@ -255,3 +267,15 @@ def test_cli_process_exit_code_and_debug_traceback(tmp_path):
     assert p.stderr.strip() == "pin-nh: error: T must be a positive finite number, got -1.0"
     p = _cli_subprocess("--debug", "run", "rolling_wheel", "--T", "-1", "--quiet", cwd=tmp_path)
     assert p.returncode != 0 and "Traceback" in p.stderr and "InputError" in p.stderr
+
+
+@pytest.mark.parametrize("case", ["malformed URDF", "not a URDF"])
+def test_bad_urdf_gives_one_line_even_at_the_file_descriptor(case, bad_scenes, capfd, tmp_path):
+    """The URDF parser (C++) prints its own console errors: a file that is not XML or not a
+    <robot> is refused before it gets there."""
+    try:
+        rc = main(["run", str(bad_scenes[case]), "--quiet", "--out", str(tmp_path / "out")])
+    except SystemExit as exc:
+        rc = exc.code
+    err = capfd.readouterr().err
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
