@@ -90,13 +90,13 @@ NOMINAL_ORDER = {"euler": 1, "symplectic_euler": 1, "rk4": 4, "ab3": 3}
 STABILIZERS_FULL = (
     ("none", "none", 0.0, "mass", False),
     ("baumgarte γ=1", "baumgarte", 1.0, "mass", False),
+    ("baumgarte γ=5", "baumgarte", 5.0, "mass", False),
     ("baumgarte γ=10", "baumgarte", 10.0, "mass", False),
     ("vc euclidean", "velocity_correction", 0.0, "euclidean", False),
     ("vc mass", "velocity_correction", 0.0, "mass", False),
     ("vc mass + energy", "velocity_correction", 0.0, "mass", True),
 )
-STABILIZERS_QUICK = (STABILIZERS_FULL[0], ("baumgarte γ=5", "baumgarte", 5.0, "mass", False),
-                     STABILIZERS_FULL[4], STABILIZERS_FULL[5])
+STABILIZERS_QUICK = (STABILIZERS_FULL[0], STABILIZERS_FULL[2], STABILIZERS_FULL[5], STABILIZERS_FULL[6])
 
 
 # --------------------------------------------------------------------------------------------
@@ -629,7 +629,7 @@ def plot_scene(name, points, out, peers=None):
     plt.close(fig)
 
     rep = _representative(points)
-    ncol = 3
+    ncol = 4
     nrow = max(1, math.ceil(len(stabs) / ncol))
     for key, ylabel, fname in (("residual", "‖B v + c‖₂", "residual"),
                                ("energy_error", "|H - (H0 + W)| / |H0|", "energy")):
