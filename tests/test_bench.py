@@ -87,6 +87,16 @@ def test_disk_steady_circle_matches_a_tight_run():
     assert np.abs(qa - qb).max() < 1e-8 and np.abs(va - vb).max() < 1e-8
 
 
+def test_tight_reference_on_the_planar_group_matches_the_sleigh_closed_form():
+    scene, make = bench._load("chaplygin_sleigh")
+    q0, v0 = bench.consistent_state(make(), scene.q0, scene.v0)
+    exact = bench._sleigh_reference(scene, q0, v0, 3.0)
+    tight = bench.TightReference("chaplygin_sleigh", q0, v0, 3.0)   # six chart segments on SE(2)
+    t = np.linspace(0.0, 3.0, 31)
+    (qa, va), (qb, vb) = exact(t), tight(t)
+    assert np.abs(qa - qb).max() < 1e-9 and np.abs(va - vb).max() < 1e-9
+
+
 def test_sleigh_reference_starts_at_the_scene_state():
     scene, make = bench._load("chaplygin_sleigh")
     q0, v0 = bench.consistent_state(make(), scene.q0, scene.v0)
