@@ -48,6 +48,8 @@ SCENE_EDITS = [
     ("missing URDF", 'builtin = "rolling_wheel"', 'urdf = "missing.urdf"', ["not found", "missing.urdf"]),
     ("malformed URDF", 'builtin = "rolling_wheel"', 'urdf = "broken.urdf"', ["broken.urdf", "not valid XML"]),
     ("not a URDF", 'builtin = "rolling_wheel"', 'urdf = "norobot.urdf"', ["<notarobot>", "<robot>"]),
+    ("malformed URDF, locked joints", 'builtin = "rolling_wheel"', 'urdf = "broken.urdf"\nlock_joints = ["phi"]',
+     ["broken.urdf", "not valid XML"]),
     ("unknown builtin", 'builtin = "rolling_wheel"', 'builtin = "rolling_whel"', ["'rolling_whel'", "rolling_wheel"]),
     ("__import__", '"2*cos(t)"', '"__import__(\'os\').system(\'ls\')"', ["torque.theta", "not allowed", "allowed: sin"]),
     ("attribute access", '"2*cos(t)"', '"t.real"', ["Attribute", "not allowed"]),
