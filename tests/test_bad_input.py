@@ -176,10 +176,17 @@ def test_api_exception_types():
                      ({"save_every": 1.5}, "save_every"), ({"check_every": 0}, "check_every"),
                      ({"integrator": "ab4"}, "ab3"),
                      ({"integrator": "scipy:Euler"}, "DOP853"), ({"stabilizer": "x"}, "baumgarte"),
-                     ({"metric": "l2"}, "euclidean"), ({"stabilizer": "baumgarte", "gamma": math.inf}, "gamma")]:
+                     ({"metric": "l2"}, "euclidean"), ({"stabilizer": "baumgarte", "gamma": math.inf}, "gamma"),
+                     ({"stabilizer": "baumgarte", "gamma": "5"}, "gamma"), ({"integrator": None}, "ab3"),
+                     ({"integrator": 4}, "rk4"), ({"energy": "yes"}, "True or False"), ({"t0": math.nan}, "t0"),
+                     ({"integrator": "scipy:RK45", "rtol": -1.0}, "rtol"), ({"integrator": "scipy:RK45", "atol": 0.0}, "atol"),
+                     ({"max_condition": -1.0}, "max_condition"), ({"max_condition": math.nan}, "max_condition")]:
         args = {"T": 1.0, "dt": 0.1, **kw}
         with pytest.raises(InputError, match=what):
             simulate(system, q0, v0, **args)
+    # NumPy scalars are numbers too
+    assert simulate(system, q0, v0, T=1.0, dt=0.1, save_every=np.int64(2), stabilizer="baumgarte",
+                    gamma=np.float32(5.0)).status == "ok"
     with pytest.raises(InputError, match="rk4"):
         make_integrator("RK4")
     with pytest.raises(InputError, match="velocity_correction"):
