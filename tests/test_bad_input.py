@@ -288,3 +288,12 @@ def test_bad_urdf_gives_one_line_even_at_the_file_descriptor(case, bad_scenes, c
         rc = exc.code
     err = capfd.readouterr().err
     assert rc == 2 and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize("sub", ["", "deeper/folder"])
+def test_output_folder_that_is_a_file_is_refused_before_the_run(sub, capsys, tmp_path):
+    blocker = tmp_path / "taken"
+    blocker.write_text("not a folder")
+    rc, err = run_cli(capsys, "rolling_wheel", "--T", "1", out=blocker / sub if sub else blocker)
+    assert rc == 2 and "exists and is not a folder" in err and len(err.strip().splitlines()) == 1
+    assert blocker.read_text() == "not a folder"
