@@ -469,6 +469,10 @@ def bad_input(rep):
                      ["rolling_wheel", "--stabilizer", "baumgarte", "--gamma", "-1"]):
             rc, msg, n = _cli_message(["run", *argv, "--quiet", "--out", str(Path(tmp) / "out")])
             rows.append(["option", "`" + " ".join(argv) + "`", rc, msg])
+        blocker = Path(tmp) / "a_file"
+        blocker.write_text("")
+        rc, msg, n = _cli_message(["run", "rolling_wheel", "--quiet", "--out", str(blocker)])
+        rows.append(["option", "`rolling_wheel --out a_file` (a file)", rc, msg.replace(tmp, "<dir>")])
     from pin_nh.model import Robot
     with tempfile.TemporaryDirectory() as tmp:
         urdf = Path(tmp) / "meshy.urdf"
