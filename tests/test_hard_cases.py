@@ -402,12 +402,28 @@ def _start_cli(out, cwd):
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
+def _wait_until_running(p, cpu_seconds=3.0, timeout=60.0):
+    """Wait until the child has used ``cpu_seconds`` of CPU (start-up takes ~1.5 s): it is then
+    inside the run, whatever the load on the machine. Without /proc, wait 4 s of wall time."""
+    stat = Path(f"/proc/{p.pid}/stat")
+    if not stat.exists():
+        time.sleep(4.0)
+        return
+    tick = os.sysconf("SC_CLK_TCK")
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end and p.poll() is None:
+        fields = stat.read_text().rsplit(")", 1)[1].split()
+        if (int(fields[11]) + int(fields[12])) / tick >= cpu_seconds:   # utime + stime
+            return
+        time.sleep(0.1)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_interrupted_cli_run_writes_a_complete_trajectory(sig, tmp_path):
     out = tmp_path / "out"
     p = _start_cli(out, tmp_path)
     try:
-        time.sleep(4.0)               # past start-up (imports, scene), into the run
+        _wait_until_running(p)        # past start-up (imports, scene), into the run
         assert p.poll() is None, p.communicate()
         p.send_signal(sig)
         _, err = p.communicate(timeout=60)
