@@ -424,7 +424,7 @@ def nothing_lost(rep):
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                  preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
             try:
-                time.sleep(4.0)
+                T_HARD._wait_until_running(p)
                 p.send_signal(sig)
                 p.communicate(timeout=60)
             finally:
@@ -432,7 +432,7 @@ def nothing_lost(rep):
                     p.kill()
                     p.wait()
             back = Trajectory.load(out)
-            rows.append([f"CLI run, {sig.name} after 4 s (exit {p.returncode})", back.status, back.message,
+            rows.append([f"CLI run, {sig.name} after 3 s of CPU (exit {p.returncode})", back.status, back.message,
                          f"{len(back)}", "yes" if finite(back) else "NO"])
         for d in ("a", "b"):
             wheel.run(T=5.0).save(tmp / d)
