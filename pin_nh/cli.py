@@ -7,11 +7,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 from pathlib import Path
 
-from .errors import PinNhError
+from .errors import InputError, PinNhError
 from .integrators import NAMES as INTEGRATORS
 from .stabilizers import METRICS, NAMES as STABILIZERS
 
@@ -66,8 +67,20 @@ def cmd_scenes(args):
     return 0
 
 
+def _check_out_dir(out: Path) -> None:
+    """Refuse an output folder that cannot be written before the run, not after it."""
+    p = out
+    while not p.exists() and p.parent != p:
+        p = p.parent
+    if not p.is_dir():
+        raise InputError(f"--out {out}: {p} exists and is not a folder")
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise InputError(f"--out {out}: {p} is not writable")
+
+
 def cmd_run(args):
     from .scene import get_scene
+    _check_out_dir(Path(args.out))
     scene = get_scene(args.scene)
     over = dict(integrator=args.integrator, dt=args.dt, T=args.T, rtol=args.rtol, atol=args.atol,
                 stabilizer=args.stabilizer, gamma=args.gamma, metric=args.metric, energy=args.energy,

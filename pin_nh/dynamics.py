@@ -149,24 +149,21 @@ class ConstrainedSystem:
         """2-norm condition numbers of M(q) and of B M⁻¹ Bᵀ on the kept rows (the blocks of
         the KKT system of Eq. 1-2); ``inf`` when singular, 1 without constraints.
 
-        With M = L Lᵀ and X = L⁻¹ Bᵀ, B M⁻¹ Bᵀ = Xᵀ X, so its condition number is
-        (σ_max/σ_min)² of X, computed without forming the product.
+        Both from symmetric eigenvalues, B M⁻¹ Bᵀ formed with Pinocchio's M⁻¹ (two small
+        LAPACK calls: this runs during simulations); values are meaningful up to ~1/eps.
         """
         B = None
         if self.m and self.rank:
             self.evaluate(t, q)
-            B = self.B[self.rows] if self.rows is not None else self.B.copy()
-        M = pin.crba(self.model, self.data, q)
-        eig = np.linalg.eigvalsh(M)
+            B = self.B[self.rows] if self.rows is not None else self.B
+        eig = np.linalg.eigvalsh(pin.crba(self.model, self.data, q))
         cond_M = float(eig[-1] / eig[0]) if eig[0] > 0 else float("inf")
         if B is None:
             return cond_M, 1.0
-        try:
-            L = np.linalg.cholesky(M)
-        except np.linalg.LinAlgError:
+        if not eig[0] > 0:
             return cond_M, float("inf")
-        sv = np.linalg.svd(np.linalg.solve(L, B.T), compute_uv=False)
-        cond_G = float((sv[0] / sv[-1]) ** 2) if sv[-1] > 0 else float("inf")
+        eg = np.linalg.eigvalsh(B @ pin.computeMinverse(self.model, self.data, q) @ B.T)
+        cond_G = float(eg[-1] / eg[0]) if eg[0] > 0 else float("inf")
         return cond_M, cond_G
 
     def select_rows(self, t=None, q=None):

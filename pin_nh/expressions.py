@@ -54,7 +54,7 @@ def _build(node, src):
         return lambda t: op(left(t), right(t))
     if isinstance(node, ast.Call):
         if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
-            what = node.func.id if isinstance(node.func, ast.Name) else ast.dump(node.func)[:40]
+            what = node.func.id if isinstance(node.func, ast.Name) else ast.unparse(node.func)[:40]
             raise InputError(f"function {what!r} is not allowed in {src!r}; allowed: {', '.join(FUNCTIONS)}")
         if node.keywords or len(node.args) != 1:
             raise InputError(f"{node.func.id}() takes exactly one positional argument in {src!r}")
@@ -85,9 +85,12 @@ def compile_expression(src):
 
     def checked(t, _f=f):
         try:
-            return float(_f(t))
+            val = float(_f(t))
         except (OverflowError, ZeroDivisionError, ValueError) as exc:
             raise InputError(f"expression {src!r} cannot be evaluated at t = {t:g}: {exc}") from exc
+        if not math.isfinite(val):
+            raise InputError(f"expression {src!r} is not finite at t = {t:g} (got {val})")
+        return val
 
     checked(0.0)
     return checked

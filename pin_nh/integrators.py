@@ -338,6 +338,8 @@ NAMES = tuple(FIXED) + tuple(f"scipy:{m}" for m in ("RK45", "DOP853", "Radau"))
 
 def make_integrator(name: str, rtol=1e-8, atol=1e-10) -> Integrator:
     """An integrator by name: euler, symplectic_euler, rk4, ab3, scipy:METHOD."""
+    if not isinstance(name, str):
+        raise InputError(f"integrator must be a name (one of: {', '.join(NAMES)}), got {name!r}")
     if name in FIXED:
         return FIXED[name]()
     if name.startswith("scipy:"):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 import importlib.metadata
 import importlib.resources
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +62,17 @@ def resolve_urdf(path: str | Path) -> Path:
     return p
 
 
+def _check_urdf_xml(path: Path) -> None:
+    """A clean ModelError for a file that is not XML or not a <robot> (before the URDF parser,
+    which prints its own multi-line console errors)."""
+    try:
+        tag = ET.parse(path).getroot().tag
+    except ET.ParseError as exc:
+        raise ModelError(f"cannot load URDF {path}: not valid XML ({exc})") from exc
+    if tag != "robot":
+        raise ModelError(f"cannot load URDF {path}: its root element is <{tag}>, a URDF needs <robot>")
+
+
 def _root_joint_model(kind: str):
     if kind not in ROOT_JOINTS:
         raise ModelError(f"root_joint {did_you_mean(kind, ROOT_JOINTS)}")
@@ -85,6 +97,7 @@ class Robot:
         self.package_dirs = [str(Path(p)) for p in package_dirs] + [
             str(self.urdf_path.parent), str(example_robot_data_share())]
         root = _root_joint_model(root_joint)
+        _check_urdf_xml(self.urdf_path)
         try:
             if root is None:
                 full = pin.buildModelFromUrdf(str(self.urdf_path))

@@ -227,8 +227,9 @@ def load_scene(source, name=None) -> Scene:
             raise SceneError(f"[initial] {k} must be a table {{ joint = value }}, got {tbl!r}")
     lock_q = {}
     try:
-        from .model import resolve_urdf
+        from .model import _check_urdf_xml, resolve_urdf
         urdf_path = resolve_urdf(urdf)
+        _check_urdf_xml(urdf_path)      # before this module reads it with ElementTree
         if lock:
             names = _robot_joint_names(urdf_path)
             for jn in lock:

@@ -9,11 +9,14 @@ into ``KeyboardInterrupt`` by the CLI) stops it with ``status = "interrupted"``.
 from __future__ import annotations
 
 import math
+import numbers
 import sys
 import time
 
 import numpy as np
+import pinocchio as pin
 
+from .constraints import RollingContact
 from .errors import ConstraintError, InputError
 from .integrators import Space, State, make_integrator
 from .stabilizers import make_stabilizer
@@ -37,6 +40,13 @@ def _positive(name, x):
     if not isinstance(x, (int, float)) or isinstance(x, bool) or not math.isfinite(x) or x <= 0:
         raise InputError(f"{name} must be a positive finite number, got {x!r}")
     return float(x)
+
+
+def _whole(name, x):
+    """A whole number >= 1 (Python or NumPy integer)."""
+    if isinstance(x, bool) or not isinstance(x, numbers.Integral) or x < 1:
+        raise InputError(f"{name} must be a whole number >= 1, got {x!r}")
+    return int(x)
 
 
 class _Recorder:
@@ -66,9 +76,82 @@ class _Recorder:
                           self.H[:n].copy(), self.W[:n].copy(), **kw)
 
 
+class _Conditioning:
+    """Min/max of cond(M) and cond(B M⁻¹ Bᵀ) over the saved states, against a threshold."""
+
+    def __init__(self, threshold):
+        self.threshold = float(threshold)
+        self.stats = {"M": [math.inf, 0.0, None], "B_Minv_Bt": [math.inf, 0.0, None]}
+        self.worst = None
+
+    def add(self, t, cond_M, cond_G) -> bool:
+        """Record one saved state; False (the offending value kept) if a number is too large."""
+        ok = True
+        for key, val in (("M", cond_M), ("B_Minv_Bt", cond_G)):
+            st = self.stats[key]
+            if math.isfinite(val):
+                st[0] = min(st[0], val)
+                if val > st[1]:
+                    st[1], st[2] = val, float(t)
+            if ok and not val <= self.threshold:   # also catches inf and NaN
+                self.worst, ok = (key, val), False
+        return ok
+
+    def message(self, t, k):
+        key, val = self.worst
+        name = "cond(M)" if key == "M" else "cond(B M^-1 B^T)"
+        return (f"ill-conditioned at t = {t:.6g} (step {k}): {name} = {val:.3g} > max_condition = "
+                f"{self.threshold:g}")
+
+    def summary(self) -> dict:
+        out = {"max_condition": self.threshold}
+        for key, (lo, hi, t_hi) in self.stats.items():
+            out[key] = {"min": lo if math.isfinite(lo) else None, "max": hi, "t_at_max": t_hi}
+        if self.worst is not None:
+            key, val = self.worst
+            out["stopped_on"] = {"matrix": key, "value": val if math.isfinite(val) else None}
+        return out
+
+
+class _ContactHeight:
+    """Largest |z| of the rolling contacts' geometric contact points over the saved states.
+
+    A rolling contact (Eq. 15) constrains velocities only: a wheel that lifts off or sinks
+    (a disk falling past flat, a free body falling) keeps "rolling" on its lowest point. The
+    run goes on, with a warning naming the wheel, the height and the time.
+    """
+
+    def __init__(self, system, tol=1e-6):
+        self.contacts = [c for c in system.constraints if isinstance(c, RollingContact)]
+        self.tol = tol
+        self.worst = (0.0, None, None)     # (|z|, contact, t)
+        self.first = None                  # first (z, contact, t) off the ground
+
+    def add(self, system, t, q):
+        if not self.contacts:
+            return
+        pin.forwardKinematics(system.model, system.data, q)
+        for con in self.contacts:
+            z = float(con.point(system.model, system.data)[2])
+            if abs(z) > self.worst[0]:
+                self.worst = (abs(z), con.name, float(t))
+            if self.first is None and abs(z) > self.tol * max(1.0, con.radius):
+                self.first = (z, con.name, float(t))
+
+    def warnings(self):
+        if self.first is None:
+            return []
+        z, name, t = self.first
+        where = "below" if z < 0 else "above"
+        return [f"{name}: contact point {abs(z):.3g} m {where} the ground at t = {t:.6g} (largest "
+                f"{self.worst[0]:.3g} m at t = {self.worst[2]:.6g}); the rolling constraint acts on velocities "
+                "only, so the wheel is no longer on the ground (e.g. a disk fallen past flat)"]
+
+
 def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_correction", gamma=5.0,
              metric="mass", energy=False, t0=0.0, save_every=1, rtol=1e-8, atol=1e-10,
-             progress=False, max_residual=1e6, max_energy_factor=1e8, scene=None) -> Trajectory:
+             progress=False, max_residual=1e6, max_energy_factor=1e8, scene=None,
+             max_condition=1e10, check_every=20) -> Trajectory:
     """Simulate ``system`` from (q0, v0) over [t0, t0 + T].
 
     Parameters
@@ -79,6 +162,12 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
         (Eq. 14/16 with ``metric`` "mass" or "euclidean"; ``energy=True`` adds Eq. 17b with
         target H0 + W).
     save_every : keep every K-th step (the last state is always kept).
+    max_condition : the run stops (status "diverged", the message naming the time and the
+        value) when cond(M) or cond(B M⁻¹ Bᵀ) at a checked state exceeds it; min/max of both
+        over the checked states are in ``summary["condition"]``.
+    check_every : condition numbers and contact heights are computed at the saved states at
+        least this many steps apart (and the first and last): they cost about one step of a
+        small robot. 1 checks every saved state.
     max_residual, max_energy_factor : divergence thresholds on ‖B v + c‖ and on
         |H - H0 - W| / max(1, |H0|).
     """
@@ -89,8 +178,15 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
     dt = _positive("dt", dt)
     if dt > T:
         raise InputError(f"dt = {dt:g} is larger than T = {T:g}; choose dt <= T")
-    if not isinstance(save_every, int) or isinstance(save_every, bool) or save_every < 1:
-        raise InputError(f"save_every must be a whole number >= 1, got {save_every!r}")
+    save_every = _whole("save_every", save_every)
+    check_every = _whole("check_every", check_every)
+    rtol, atol = _positive("rtol", rtol), _positive("atol", atol)
+    if not isinstance(t0, numbers.Real) or isinstance(t0, bool) or not math.isfinite(t0):
+        raise InputError(f"t0 must be a finite number, got {t0!r}")
+    if not isinstance(energy, bool):
+        raise InputError(f"energy must be True or False, got {energy!r}")
+    if isinstance(max_condition, bool) or not isinstance(max_condition, numbers.Real) or not max_condition > 0:
+        raise InputError(f"max_condition must be a number > 0 (inf: no limit), got {max_condition!r}")
     integ = make_integrator(integrator, rtol=rtol, atol=atol)
     stab = make_stabilizer(stabilizer, integ, gamma=gamma, metric=metric, energy=energy)
     space = Space(model, system.robot.is_vector_space())
@@ -106,6 +202,12 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
     escale = max(1.0, abs(H0))
     rec.add(x, system.residual(x.t, x.q, x.v), H0)
     status, message = "ok", ""
+    cond = _Conditioning(max_condition)
+    if not cond.add(x.t, *system.condition_numbers(x.t, x.q)):
+        status, message = "diverged", cond.message(x.t, 0)
+    height = _ContactHeight(system)
+    height.add(system, x.t, x.q)
+    check_stride = save_every * -(-check_every // save_every)   # a multiple of save_every
     bar = None
     if progress:
         from tqdm import tqdm
@@ -114,7 +216,8 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
     wall0, cpu0 = time.perf_counter(), time.process_time()
     k = 0
     try:
-        while (k < nsteps) if integ.fixed_step else (x.t < t_end - 1e-12 * max(1.0, abs(t_end))):
+        while status == "ok" and ((k < nsteps) if integ.fixed_step
+                                  else (x.t < t_end - 1e-12 * max(1.0, abs(t_end)))):
             stab.step(s)
             x = s.state
             k += 1
@@ -137,11 +240,16 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
                     status, message = "diverged", (f"energy error {abs(H - H0 - x.w):.3g} exceeds "
                                                    f"{max_energy_factor:g} x max(1, |H0|) at t = {x.t:.6g} (step {k})")
                     break
+                if k % check_stride == 0 or last:
+                    height.add(system, x.t, x.q)
+                    if not cond.add(x.t, *system.condition_numbers(x.t, x.q)):
+                        status, message = "diverged", cond.message(x.t, k)
+                        break
             if bar is not None and k % 256 == 0:
                 bar.update(256)
     except KeyboardInterrupt:
         status, message = "interrupted", f"interrupted at t = {x.t:.6g} (step {k})"
-    except (FloatingPointError, ConstraintError, np.linalg.LinAlgError) as exc:
+    except (FloatingPointError, ConstraintError, np.linalg.LinAlgError, InputError) as exc:
         status, message = "diverged", f"stopped at t = {x.t:.6g} (step {k}): {exc}"
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     if bar is not None:
@@ -156,8 +264,9 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
         "constraint_rank": rank0,
         "mobility": model.nv - rank0,
         "warnings": ([f"constraints admit only v = 0: rank {rank0} of B equals nv = {model.nv} at t0 "
-                      "(no motion is compatible with the contacts, e.g. steering that violates Ackermann)"]
-                     if system.m and rank0 == model.nv else []),
+                      "(no motion is compatible with the contacts, e.g. steering that violates Ackermann"
+                      + ("; with c != 0 only the one velocity solving B v = -c" if system.rheonomic else "") + ")"]
+                     if system.m and rank0 == model.nv else []) + height.warnings(),
         "constraint_rank_changes": system.rank_changes,
         "integrator": integ.name,
         "integrator_order": integ.order,
@@ -179,5 +288,7 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
         "H0": H0,
         "max_energy_error": float(np.max(traj.energy_error)),
         "counters": stab.counters(),
+        "condition": dict(cond.summary(), check_every_steps=check_stride),
+        "max_contact_height": height.worst[0],
     }
     return traj

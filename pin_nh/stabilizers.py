@@ -21,6 +21,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 
@@ -61,7 +62,7 @@ class Baumgarte(NoStabilization):
 
     def __init__(self, integrator, gamma=5.0):
         super().__init__(integrator)
-        if not (math.isfinite(gamma) and gamma >= 0):
+        if isinstance(gamma, bool) or not isinstance(gamma, numbers.Real) or not (math.isfinite(gamma) and gamma >= 0):
             raise InputError(f"Baumgarte gain gamma must be a finite number >= 0, got {gamma!r}")
         self.gamma = float(gamma)
 
