@@ -222,7 +222,8 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
             x = s.state
             k += 1
             last = (k == nsteps) if integ.fixed_step else (x.t >= t_end - 1e-12 * max(1.0, abs(t_end)))
-            if not (np.isfinite(x.v).all() and np.isfinite(x.q).all() and math.isfinite(x.w)):
+            # one dot product per step: any NaN or Inf (or an overflow) makes it non-finite
+            if not math.isfinite(x.v @ x.v + x.q @ x.q + x.w):
                 status, message = "diverged", f"non-finite state at t = {x.t:.6g} (step {k})"
                 break
             if k % save_every == 0 or last:
