@@ -64,6 +64,8 @@ class ConstrainedSystem:
         self.dropped_row_rtol = 1e-14   # rows chosen again when a dropped row is violated beyond this
         self.rank_check_interval = int(rank_check_interval)
         self.rows = None            # indices of the independent rows in use (None: all)
+        self._Bmax = 1.0            # max |B| at the last row selection (scale of the checks)
+        self._kept_buf = None
         self.rank = self.m
         self.rank_checks = 0
         self.rank_changes = 0
@@ -184,12 +186,23 @@ class ConstrainedSystem:
             if self.rank_checks > 1:
                 self.rank_changes += 1
         self.rank, self.rows = rank, rows
+        self._Bmax = float(np.abs(self.B).max())
+        if rows is not None:
+            self._kept_buf = (np.empty((rank, self.nv)), np.empty(rank), np.empty(rank))
 
-    def _kept(self):
+    def _kept(self, c=True, drift=True):
+        """B (and c, drift if asked) on the kept rows: the arrays themselves when all rows are
+        kept, else copies into buffers made at the row selection."""
         if self.rows is None:
             return self.B, self.c, self.drift
         r = self.rows
-        return self.B[r], self.c[r], self.drift[r]
+        Bk, ck, dk = self._kept_buf
+        self.B.take(r, axis=0, out=Bk)
+        if c:
+            self.c.take(r, out=ck)
+        if drift:
+            self.drift.take(r, out=dk)
+        return Bk, ck, dk
 
     # --- dynamics ------------------------------------------------------------------------
     def rhs(self, t, q, v, gamma=0.0):
@@ -215,7 +228,7 @@ class ConstrainedSystem:
         self._since_check += 1
         if self.rank_checks == 0 or self._since_check >= self.rank_check_interval:
             self.select_rows()
-        B, c, drift = self._kept()
+        B, c, drift = self._kept(c=bool(gamma))
         if self.rank == 0:
             self._lam_pin = np.zeros(0)
             return pin.aba(model, data, q, v, tau), float(tau @ v)
@@ -223,7 +236,7 @@ class ConstrainedSystem:
         a = pin.forwardDynamics(model, data, tau, B, rhs_c, 0.0)
         if not math.isfinite(a @ a):
             self.select_rows()
-            B, c, drift = self._kept()
+            B, c, drift = self._kept(c=bool(gamma))
             rhs_c = drift + gamma * (B @ v + c) if gamma else drift
             a = pin.forwardDynamics(model, data, tau, B, rhs_c, 0.0)
         lam = data.lambda_c          # Pinocchio: M a + b = τ + Bᵀ λ_pin  →  λ = -λ_pin
@@ -239,7 +252,7 @@ class ConstrainedSystem:
         """Minimum-norm λ over all rows for the last :meth:`rhs` (Bᵀλ is the same force)."""
         if self.m == 0:
             return np.zeros(0)
-        B, _, _ = self._kept()
+        B, _, _ = self._kept(c=False, drift=False)
         f = B.T @ self.lam
         lam, *_ = np.linalg.lstsq(self.B.T, f, rcond=self.rank_rtol)
         return lam
@@ -263,8 +276,9 @@ class ConstrainedSystem:
         for attempt in range(2):
             if self.rank == 0:
                 return v.copy()
-            B, c, _ = self._kept()
-            if mass and not self.rheonomic:     # kept rows are independent: Cholesky is safe
+            fast = mass and not self.rheonomic
+            B, c, _ = self._kept(c=not fast, drift=False)
+            if fast:     # kept rows are independent: Cholesky is safe
                 v_new = pin.impulseDynamics(self.model, self.data, v, B, 0.0, 0.0).copy()
             else:
                 r = B @ v + c
@@ -282,9 +296,11 @@ class ConstrainedSystem:
             if self.rows is None or attempt == 1:
                 break
             # dropped rows must follow: if not, the rank structure changed here
-            full = self.B @ v_new + self.c
-            if np.linalg.norm(full) <= self.dropped_row_rtol * (1.0 + np.linalg.norm(self.B @ v)
-                                                                 + float(np.abs(self.B).max()) * np.linalg.norm(v_new)):
+            full = self.B @ v_new
+            if self.rheonomic:
+                full += self.c
+            scale = 1.0 + self._Bmax * (math.sqrt(v @ v) + math.sqrt(v_new @ v_new))
+            if math.sqrt(full @ full) <= self.dropped_row_rtol * scale:
                 break
             self.select_rows()
         return v_new
