@@ -35,17 +35,24 @@ for name, tr in runs.items():
     print(f"{name:22s} {tr.constraint_residual[0]:9.3g} {late.min():12.3e} .. {late.max():10.3e} "
           f"{tr.constraint_residual[1:].max():20.3e}")
 
+
+
+def save(fig, ax, title, name):
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("‖B q̇‖₂")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / name, dpi=110)
+    return out / name
+
+
 fig, ax = plt.subplots(figsize=(7, 4))
 for name in ("Baumgarte γ = 5", "Baumgarte γ = 50"):
     tr = runs[name]
     ax.semilogy(tr.t, np.maximum(tr.constraint_residual, 1e-18), lw=1, label=name)
-ax.set_xlabel("time [s]")
-ax.set_ylabel("‖B q̇‖₂")
-ax.set_title("Fig. 1 — constraint error, Baumgarte technique (AB3, h = 0.01)")
-ax.grid(True, which="both", alpha=0.3)
-ax.legend()
-fig.tight_layout()
-fig.savefig(out / "fig1_baumgarte.png", dpi=110)
+f1 = save(fig, ax, "Fig. 1 — constraint error, Baumgarte technique (AB3, h = 0.01)", "fig1_baumgarte.png")
 
 fig, ax = plt.subplots(figsize=(7, 4))
 tr = runs["velocity correction"]
@@ -55,11 +62,5 @@ ax.semilogy(tr.t[1:][nz], r[nz], ".", ms=2, color="C2", label="velocity correcti
 ax.text(0.02, 0.04, f"{np.count_nonzero(~nz)} of {r.size} steps exactly 0 (not drawn)", transform=ax.transAxes)
 ax.axhline(np.finfo(float).eps, color="k", ls=":", lw=1, label="machine epsilon")
 ax.set_ylim(1e-19, 1e-13)
-ax.set_xlabel("time [s]")
-ax.set_ylabel("‖B q̇‖₂")
-ax.set_title("Fig. 2 — constraint error, velocity correction (AB3, h = 0.01)")
-ax.grid(True, which="both", alpha=0.3)
-ax.legend()
-fig.tight_layout()
-fig.savefig(out / "fig2_velocity_correction.png", dpi=110)
-print(f"wrote {out / 'fig1_baumgarte.png'} and {out / 'fig2_velocity_correction.png'}")
+f2 = save(fig, ax, "Fig. 2 — constraint error, velocity correction (AB3, h = 0.01)", "fig2_velocity_correction.png")
+print(f"wrote {f1} and {f2}")
