@@ -241,7 +241,7 @@ class ConstrainedSystem:
             a = pin.forwardDynamics(model, data, tau, B, rhs_c, 0.0)
         lam = data.lambda_c          # Pinocchio: M a + b = τ + Bᵀ λ_pin  →  λ = -λ_pin
         self._lam_pin = lam
-        return a.copy(), float(tau @ v + lam @ (B @ v))
+        return a, float(tau @ v + lam @ (B @ v))      # forwardDynamics returns a new array
 
     @property
     def lam(self):
@@ -279,7 +279,7 @@ class ConstrainedSystem:
             fast = mass and not self.rheonomic
             B, c, _ = self._kept(c=not fast, drift=False)
             if fast:     # kept rows are independent: Cholesky is safe
-                v_new = pin.impulseDynamics(self.model, self.data, v, B, 0.0, 0.0).copy()
+                v_new = pin.impulseDynamics(self.model, self.data, v, B, 0.0, 0.0)   # a new array
             else:
                 r = B @ v + c
                 if mass:

@@ -48,3 +48,19 @@ def test_unknown_integrator_lists_the_valid_ones():
         make_integrator("rk5")
     with pytest.raises(InputError, match="DOP853"):
         make_integrator("scipy:DOP54")
+
+
+def test_rhs_and_projection_return_arrays_that_later_calls_leave_alone():
+    """The hot path keeps Pinocchio's results without copying: they must be fresh arrays."""
+    import pin_nh
+    scene = pin_nh.get_scene("rolling_wheel")
+    system = scene.system()
+    q, v = scene.q0, scene.v0
+    a1, _ = system.rhs(0.0, q, v)
+    kept = a1.copy()
+    system.rhs(0.5, q, 2 * v)
+    np.testing.assert_array_equal(a1, kept)
+    v1 = system.project(0.0, q, v)
+    kept = v1.copy()
+    system.project(0.0, q, 3 * v)
+    np.testing.assert_array_equal(v1, kept)
