@@ -21,6 +21,7 @@ p = argparse.ArgumentParser()
 p.add_argument("--out", default=str(Path(__file__).parent))
 args = p.parse_args()
 out = Path(args.out)
+out.mkdir(parents=True, exist_ok=True)
 scene = pin_nh.get_scene("rolling_wheel")
 
 runs = {

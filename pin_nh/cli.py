@@ -50,6 +50,9 @@ def _parser():
     return p
 
 
+MAX_PLAYBACK_FRAMES = 1e5      # a page beyond this is too large to open
+
+
 def _sigterm(signum, frame):
     raise KeyboardInterrupt
 
@@ -86,11 +89,19 @@ def cmd_run(args):
                 stabilizer=args.stabilizer, gamma=args.gamma, metric=args.metric, energy=args.energy,
                 save_every=args.save_every)
     system = scene.system()
+    st = dict(scene.settings)
+    st.update({k: v for k, v in over.items() if v is not None})
     if args.html:
         from .playback import check_options
         check_options(fps=args.fps, geometry=args.html_geometry)
-    st = dict(scene.settings)
-    st.update({k: v for k, v in over.items() if v is not None})
+        html = Path(args.html)
+        if html.is_dir():
+            raise InputError(f"--html {html}: is a folder; give a file name such as {html / 'run.html'}")
+        _check_out_dir(html.parent)
+        frames = float(st["T"]) * args.fps
+        if frames > MAX_PLAYBACK_FRAMES:
+            raise InputError(f"--html: {frames:.3g} frames (T x fps) is more than {MAX_PLAYBACK_FRAMES:.0e}; "
+                             "lower --fps")
     from .simulate import simulate
     old = signal.signal(signal.SIGTERM, _sigterm)
     try:

@@ -22,6 +22,7 @@ minimum-norm λ over all rows (least squares with the same relative tolerance).
 """
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -46,7 +47,9 @@ class ConstrainedSystem:
         self.robot = robot
         self.model = robot.model
         self.data = robot.model.createData()
-        self.constraints = list(constraints)
+        # shallow copies: a constraint keeps, between fill_B and fill_drift, what it computed
+        # for this system's q; two systems sharing one constraint object must not share that
+        self.constraints = [copy.copy(c) for c in constraints]
         self.forces = forces
         self.nv = robot.nv
         self.m = sum(c.rows for c in self.constraints)
@@ -248,8 +251,11 @@ class ConstrainedSystem:
         """Multipliers of the kept rows for the last :meth:`rhs`, with the paper's sign (Eq. 1)."""
         return -self._lam_pin
 
-    def multipliers(self):
-        """Minimum-norm λ over all rows for the last :meth:`rhs` (Bᵀλ is the same force)."""
+    def multipliers(self, t, q, v, gamma=0.0):
+        """Minimum-norm λ over all rows at (t, q, v) (Bᵀλ, the generalized constraint force,
+        is the same for every choice of rows): the kept rows' multipliers spread over all rows
+        by least squares with the rank tolerance."""
+        self.rhs(t, q, v, gamma)
         if self.m == 0:
             return np.zeros(0)
         B, _, _ = self._kept(c=False, drift=False)
@@ -271,6 +277,8 @@ class ConstrainedSystem:
             raise InputError(f"metric must be 'mass' or 'euclidean', got {metric!r}")
         if self.m == 0:
             return v.copy()
+        if self.rank_checks == 0:
+            self.select_rows(t, q)
         mass = metric == "mass"
         self._positions(q, t, mass)
         for attempt in range(2):

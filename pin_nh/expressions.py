@@ -25,7 +25,10 @@ MAX_LENGTH = 500
 def _pow(a, b):
     if abs(b) > MAX_EXPONENT:
         raise InputError(f"exponent {b:g} is too large (|exponent| <= {MAX_EXPONENT:g})")
-    return float(a) ** float(b)
+    r = float(a) ** float(b)
+    if isinstance(r, complex):
+        raise ValueError(f"({a:g})**{b:g} is not a real number")
+    return r
 
 
 def _build(node, src):

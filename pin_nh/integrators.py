@@ -118,6 +118,16 @@ class Integrator:
     def set_velocity(self, s: IntegratorState, v) -> None:
         s.state.v = v
 
+    def final_step(self, s: IntegratorState, h: float, t_end: float) -> None:
+        """One last, shorter step of size h that lands on t_end (T not a multiple of dt)."""
+        h0 = s.h
+        s.h = h
+        try:
+            self.step(s)
+        finally:
+            s.h = h0
+        s.state.t = t_end
+
     def describe(self) -> str:
         return self.name
 
@@ -220,6 +230,7 @@ class AB3(Integrator):
         s.extra["rk4"] = self._starter.init(fun, state, h, space)
         s.extra["V"], s.extra["A"], s.extra["P"] = np.zeros((3, n)), np.zeros((3, n)), np.zeros(3)
         s.extra["Q"] = [None, None, None]
+        s.extra["h"] = h
         w = h * np.array([23.0, -16.0, 5.0]) / 12.0
         # weights by ring slot when the newest entry sits in slot k: slot k-j gets w[j]
         s.extra["W"] = [np.array([w[(k - i) % 3] for i in range(3)]) for k in range(3)]
@@ -233,7 +244,7 @@ class AB3(Integrator):
         V, A, P = e["V"], e["A"], e["P"]
         V[k], A[k], P[k] = x.v, a, p
         e["Q"][k] = x.q
-        if s.nstep < 2:
+        if s.nstep < 2 or s.h != e["h"]:
             r = e["rk4"]
             r.state, r.h = x, s.h
             before = r.nfev

@@ -188,6 +188,8 @@ def load_scene(source, name=None) -> Scene:
         path = None
     else:
         path = Path(source)
+        if path.is_dir():
+            raise SceneError(f"scene {path} is a folder; give a .toml scene file")
         if not path.is_file():
             raise SceneError(f"scene file not found: {path}")
         try:
@@ -196,6 +198,9 @@ def load_scene(source, name=None) -> Scene:
             raise SceneError(f"{path}: invalid TOML: {exc}") from exc
         base = path.parent
     _check_keys(doc, "")
+    for key in ("name", "description"):
+        if key in doc and not isinstance(doc[key], str):
+            raise SceneError(f"{key} must be a string, got {type(doc[key]).__name__} {doc[key]!r}")
     name = name or doc.get("name") or (path.stem if path else "scene")
     rob = doc.get("robot")
     if rob is None:

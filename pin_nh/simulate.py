@@ -23,6 +23,10 @@ from .stabilizers import make_stabilizer
 from .trajectory import Trajectory
 
 
+MAX_STEPS = 1e10                  # beyond this a run would not finish in a lifetime
+MAX_SAVED_BYTES = 4 * 2**30       # saved states are preallocated for fixed steps
+
+
 def _vector(name, x, size):
     try:
         a = np.asarray(x, dtype=float).reshape(-1)
@@ -104,7 +108,7 @@ class _Conditioning:
                 f"{self.threshold:g}")
 
     def summary(self) -> dict:
-        out = {"max_condition": self.threshold}
+        out = {"max_condition": self.threshold if math.isfinite(self.threshold) else None}
         for key, (lo, hi, t_hi) in self.stats.items():
             out[key] = {"min": lo if math.isfinite(lo) else None, "max": hi, "t_at_max": t_hi}
         if self.worst is not None:
@@ -190,8 +194,20 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
     integ = make_integrator(integrator, rtol=rtol, atol=atol)
     stab = make_stabilizer(stabilizer, integ, gamma=gamma, metric=metric, energy=energy)
     space = Space(model, system.robot.is_vector_space())
-    nsteps = max(1, int(math.ceil(T / dt - 1e-9)))
     t_end = t0 + T
+    ratio = T / dt
+    if ratio > MAX_STEPS:
+        raise InputError(f"T / dt = {ratio:.3g} steps is more than {MAX_STEPS:.0e}; choose a larger dt")
+    # fixed steps land on t0 + T: when T is not a whole number of steps the last one is shorter
+    nsteps = max(1, int(round(ratio)) if abs(ratio - round(ratio)) <= 1e-9 * max(1.0, ratio)
+                 else int(math.ceil(ratio)))
+    h_last = T - (nsteps - 1) * dt
+    if integ.fixed_step:
+        saved = nsteps // save_every + 2
+        size = saved * (model.nq + model.nv + 4) * 8
+        if size > MAX_SAVED_BYTES:
+            raise InputError(f"keeping {saved:.3g} states would take {size / 2**30:.3g} GiB; "
+                             f"use save_every >= {math.ceil(saved * save_every * (model.nq + model.nv + 4) * 8 / MAX_SAVED_BYTES)}")
     system.select_rows(t0, q0)
     rank0 = system.rank
     kw = {"t_bound": t_end} if not integ.fixed_step else {}
@@ -218,7 +234,10 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
     try:
         while status == "ok" and ((k < nsteps) if integ.fixed_step
                                   else (x.t < t_end - 1e-12 * max(1.0, abs(t_end)))):
-            stab.step(s)
+            if integ.fixed_step and k == nsteps - 1 and abs(h_last - dt) > 1e-12 * dt:
+                stab.step(s, (h_last, t_end))
+            else:
+                stab.step(s)
             x = s.state
             k += 1
             last = (k == nsteps) if integ.fixed_step else (x.t >= t_end - 1e-12 * max(1.0, abs(t_end)))

@@ -48,8 +48,15 @@ class NoStabilization:
         self.system = system
         return self.integrator.init(self._fun(system), state, h, space, **kw)
 
-    def step(self, s):
-        self.integrator.step(s)
+    def _advance(self, s, final):
+        """The integrator's step, or its last shorter step when ``final = (h, t_end)``."""
+        if final is None:
+            self.integrator.step(s)
+        else:
+            self.integrator.final_step(s, *final)
+
+    def step(self, s, final=None):
+        self._advance(s, final)
 
     def counters(self) -> dict:
         return {}
@@ -123,8 +130,8 @@ class VelocityCorrection(NoStabilization):
             self.max_correction = n
         return v
 
-    def step(self, s):
-        self.integrator.step(s)
+    def step(self, s, final=None):
+        self._advance(s, final)
         self.integrator.set_velocity(s, self._correct(s))
 
     def counters(self):
@@ -180,8 +187,8 @@ class EnergyRescaling(VelocityCorrection):
             self.max_scale_deviation = dev
         return k * vh if vp is None else vp + k * vh
 
-    def step(self, s):
-        self.integrator.step(s)
+    def step(self, s, final=None):
+        self._advance(s, final)
         v = self._correct(s)
         x = s.state
         self.integrator.set_velocity(s, self.rescale(x.t, x.q, v, x.w))

@@ -44,6 +44,19 @@ def npz_bytes(arrays: dict) -> bytes:
     return buf.getvalue()
 
 
+def finite_json(o):
+    """``o`` with every non-finite float replaced by None (JSON has no NaN or Infinity)."""
+    if isinstance(o, dict):
+        return {k: finite_json(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [finite_json(v) for v in o]
+    if isinstance(o, (float, np.floating)):
+        return float(o) if np.isfinite(o) else None
+    if isinstance(o, np.ndarray):
+        return finite_json(o.tolist())
+    return o
+
+
 def json_default(o):
     if isinstance(o, np.generic):
         return o.item()
@@ -89,7 +102,7 @@ class Trajectory:
         """Write ``trajectory.npz`` and ``summary.json`` into ``out_dir`` (atomically)."""
         out = Path(out_dir)
         _atomic_write(out / "trajectory.npz", npz_bytes(self.arrays()))
-        summary = dict(self.summary, status=self.status, message=self.message)
+        summary = finite_json(dict(self.summary, status=self.status, message=self.message))
         text = json.dumps(summary, indent=2, sort_keys=True, default=json_default, allow_nan=False)
         _atomic_write(out / "summary.json", (text + "\n").encode())
         return {"trajectory": out / "trajectory.npz", "summary": out / "summary.json"}

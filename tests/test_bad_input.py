@@ -297,3 +297,53 @@ def test_output_folder_that_is_a_file_is_refused_before_the_run(sub, capsys, tmp
     rc, err = run_cli(capsys, "rolling_wheel", "--T", "1", out=blocker / sub if sub else blocker)
     assert rc == 2 and "exists and is not a folder" in err and len(err.strip().splitlines()) == 1
     assert blocker.read_text() == "not a folder"
+
+
+def test_expression_that_turns_complex_mid_run_ends_the_run_with_files(tmp_path):
+    import pin_nh
+    from pin_nh.scene import load_scene
+    scene = pin_nh.get_scene("rolling_wheel")
+    doc = {"robot": {"builtin": "rolling_wheel"},
+           "contacts": [{"type": "rolling", "joint": "theta", "radius": 1.0}],
+           "inputs": {"torque": {"theta": "(1 - t)**0.5"}},
+           "integrator": {"method": "rk4", "dt": 0.01, "T": 2.0}}
+    sc = load_scene(doc)
+    traj = sc.run()
+    assert traj.status == "diverged" and "not a real number" in traj.message
+    assert 0.9 < traj.t[-1] < 1.01 and np.isfinite(traj.q).all()
+    traj.save(tmp_path)
+    assert pin_nh.Trajectory.load(tmp_path).status == "diverged"
+    del scene
+
+
+def test_step_counts_beyond_memory_or_lifetime_are_refused():
+    import pin_nh
+    scene = pin_nh.get_scene("rolling_wheel")
+    with pytest.raises(pin_nh.InputError, match="save_every"):
+        scene.run(T=1e9, dt=1.0)
+    with pytest.raises(pin_nh.InputError, match="larger dt"):
+        scene.run(T=1.0, dt=1e-300)
+
+
+def test_infinite_condition_limit_still_writes_a_valid_summary(tmp_path):
+    import json
+    import math
+    import pin_nh
+    scene = pin_nh.get_scene("rolling_wheel")
+    traj = pin_nh.simulate(scene.system(), scene.q0, scene.v0, T=0.1, dt=0.01, max_condition=math.inf)
+    traj.save(tmp_path)
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["condition"]["max_condition"] is None
+
+
+@pytest.mark.parametrize("extra,match", [(["--html", "{tmp}"], "is a folder"),
+                                         (["--html", "{tmp}/x.html", "--fps", "1e7"], "frames")])
+def test_html_output_problems_are_refused_before_the_run(tmp_path, extra, match):
+    import subprocess
+    import sys
+    args = [a.replace("{tmp}", str(tmp_path)) for a in extra]
+    res = subprocess.run([sys.executable, "-m", "pin_nh", "run", "rolling_wheel", "--T", "1", "--out",
+                          str(tmp_path / "o"), "--quiet", *args], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2
+    assert match in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "o" / "trajectory.npz").exists()

@@ -147,8 +147,7 @@ def test_coaxial_wheels_rank_deficient_B():
     assert traj.summary["constraint_rows"] == 4 and traj.summary["constraint_rank"] == 3
     assert np.isfinite(traj.q).all() and np.isfinite(traj.v).all()
     assert traj.constraint_residual[1:].max() <= 1e-13
-    system.rhs(traj.t[-1], traj.q[-1], traj.v[-1])
-    lam = system.multipliers()
+    lam = system.multipliers(traj.t[-1], traj.q[-1], traj.v[-1])
     assert np.isfinite(lam).all()
     # coaxial wheels: the lateral rows are identical (rows 1 and 3), at every heading
     B, _ = system.evaluate(traj.t[-1], traj.q[-1])
@@ -183,3 +182,28 @@ def test_bad_radius_and_names():
         RollingContact(robot, "thetta", 1.0)
     with pytest.raises(ModelError, match="revolute"):
         RollingContact(robot, "x", 1.0)
+
+
+def test_systems_sharing_constraint_objects_do_not_share_their_geometry():
+    from pin_nh import get_scene
+    scene = get_scene("rolling_disk")
+    s1, s2 = scene.system(), scene.system()
+    ref = scene.system()
+    q1, v1 = scene.q0, scene.v0
+    q2 = q1.copy()
+    q2[3] += 0.4                                         # another lean
+    s1.project(0.0, q1, v1)
+    s2.residual(0.0, q2, v1)                             # fills the other system at another q
+    a1, _ = s1.rhs(0.0, q1, v1)                          # reuses s1's kinematics of q1
+    a_ref, _ = ref.rhs(0.0, q1.copy(), v1)
+    np.testing.assert_allclose(a1, a_ref, atol=1e-12)
+
+
+def test_projection_on_a_fresh_system_handles_redundant_rows():
+    from pin_nh import get_scene
+    scene = get_scene("diff_drive")
+    system = scene.system()                              # no rhs or row selection yet
+    v = scene.v0 + np.linspace(0.1, 0.7, scene.robot.nv)
+    v_new = system.project(0.0, scene.q0, v)
+    assert system.rank == 5 and system.m == 6
+    assert system.residual(0.0, scene.q0, v_new) <= 1e-14

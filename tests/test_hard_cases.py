@@ -45,7 +45,7 @@ def finite(traj):
 
 def test_rk4_limit_constant():
     z = -RK4_LIMIT
-    assert abs(1 + z + z ** 2 / 2 + z ** 3 / 6 + z ** 4 / 24) - 1 < 1e-12
+    assert abs(abs(1 + z + z ** 2 / 2 + z ** 3 / 6 + z ** 4 / 24) - 1) < 1e-12
 
 
 @pytest.mark.parametrize("metric", ["mass", "euclidean"])
@@ -155,7 +155,7 @@ def test_redundant_and_inconsistent_contacts(case):
     s = traj.summary
     assert (s["constraint_rows"], s["constraint_rank"]) == (rows, rank)
     assert s["max_constraint_residual_after_start"] <= 1e-13
-    lam = system.multipliers()
+    lam = system.multipliers(traj.t[-1], traj.q[-1], traj.v[-1])
     assert lam.shape == (rows,) and np.all(np.isfinite(lam))
     B, _ = system.evaluate(traj.t[-1], traj.q[-1])
     assert np.linalg.matrix_rank(B, tol=1e-10 * np.linalg.norm(B, 2)) == rank

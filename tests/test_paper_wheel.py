@@ -135,3 +135,17 @@ def test_cli_run_writes_the_documented_files(tmp_path):
         assert key in s
     assert s["scene"] == "rolling_wheel" and s["steps"] == 200 and s["status"] == "ok"
     assert s["rhs_evaluations"] == 200 + 2 * 3            # AB3: one per step, RK4 start: 3 more twice
+
+
+@pytest.mark.parametrize("integrator,tol", [("ab3", 5e-3), ("rk4", 1e-4), ("euler", 0.5), ("symplectic_euler", 0.5)])
+def test_fixed_step_runs_land_on_T_when_it_is_not_a_multiple_of_dt(scene, integrator, tol):
+    traj = scene.run(integrator=integrator, T=1.0, dt=0.3)
+    np.testing.assert_allclose(traj.t, [0.0, 0.3, 0.6, 0.9, 1.0], atol=1e-15)
+    assert traj.summary["t_final"] == 1.0 and traj.summary["steps"] == 4
+    q_ref, v_ref = rolling_wheel(traj.t)
+    assert np.abs(traj.q - q_ref).max() < tol
+    assert traj.constraint_residual[1:].max() <= 1e-14
+    # the last, shorter step is as accurate as a regular one: refining dt still converges
+    fine = scene.run(integrator=integrator, T=1.0, dt=0.03)
+    assert fine.t[-1] == pytest.approx(1.0, abs=1e-15)
+    assert np.abs(fine.q - rolling_wheel(fine.t)[0]).max() < np.abs(traj.q - q_ref).max()

@@ -45,8 +45,7 @@ def check_run(traj, rows, rank):
 def multipliers_finite(scene, traj):
     system = scene.system()
     system.select_rows(traj.t[-1], traj.q[-1])
-    system.rhs(traj.t[-1], traj.q[-1], traj.v[-1])
-    lam = system.multipliers()
+    lam = system.multipliers(traj.t[-1], traj.q[-1], traj.v[-1])
     assert lam.shape == (system.m,) and np.isfinite(lam).all()
     return system, lam
 
