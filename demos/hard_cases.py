@@ -277,7 +277,7 @@ def redundant(rep):
     rows = []
     for name, system, q0, v0, nrows, rank in T_HARD._redundant_cases():
         tr = simulate(system, q0, v0, T=2.0, dt=0.01)
-        lam = system.multipliers()
+        lam = system.multipliers(tr.t[-1], tr.q[-1], tr.v[-1])
         warn = "; ".join(tr.summary.get("warnings", [])) or "-"
         rows.append([name, tr.status, f"{tr.summary['constraint_rows']}", f"{tr.summary['constraint_rank']}",
                      e(tr.summary["max_constraint_residual_after_start"]),
