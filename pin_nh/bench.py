@@ -62,6 +62,7 @@ and fewer times to be scored at).
 """
 from __future__ import annotations
 
+import abc
 import argparse
 import concurrent.futures
 import json
@@ -78,7 +79,7 @@ import pinocchio as pin
 import scipy.integrate
 
 from .errors import InputError, did_you_mean
-from .trajectory import _atomic_write, json_default
+from .trajectory import _atomic_write, json_default, finite_json
 
 SCHEMA_VERSION = 1
 PICK_RESIDUAL = 1e-10
@@ -102,14 +103,15 @@ STABILIZERS_QUICK = (STABILIZERS_FULL[0], STABILIZERS_FULL[2], STABILIZERS_FULL[
 # --------------------------------------------------------------------------------------------
 # references
 # --------------------------------------------------------------------------------------------
-class Reference:
+class Reference(abc.ABC):
     """A reference motion: ``ref(t) -> (q, v)`` arrays (N x nq, N x nv); ``kind`` and text."""
 
     kind = "closed_form"
     description = ""
 
-    def __call__(self, t):  # pragma: no cover - interface
-        raise NotImplementedError
+    @abc.abstractmethod
+    def __call__(self, t):
+        """(q, v) of the reference at the times ``t``."""
 
 
 class FunctionReference(Reference):
@@ -802,19 +804,13 @@ def bench(scenes=DEFAULT_SCENES, out="bench", quick=False, executor="process", s
     return results
 
 
+def _reference_json(o):
+    return {"kind": o.kind, "description": o.description} if isinstance(o, Reference) else o
+
+
 def _strict(o):
     """JSON-ready copy: non-finite numbers become null (strict JSON has no NaN/Infinity)."""
-    if isinstance(o, dict):
-        return {k: _strict(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_strict(v) for v in o]
-    if isinstance(o, (float, np.floating)):
-        return float(o) if math.isfinite(o) else None
-    if isinstance(o, np.ndarray):
-        return _strict(o.tolist())
-    if isinstance(o, Reference):
-        return {"kind": o.kind, "description": o.description}
-    return o
+    return finite_json(o, _reference_json)
 
 
 def write(results, out, plots=True):

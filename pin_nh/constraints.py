@@ -17,6 +17,7 @@ in world axes). The ground is the plane z = 0 of the world frame.
 """
 from __future__ import annotations
 
+import abc
 import math
 
 import numpy as np
@@ -46,7 +47,7 @@ def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-class Constraint:
+class Constraint(abc.ABC):
     """Base class: ``rows`` rows of B v + c = 0 (Eq. 15).
 
     Evaluation is split so that B (which depends on q only) can be reused for the drift at a
@@ -59,11 +60,13 @@ class Constraint:
     name = "constraint"
     rheonomic = False  # True when c(q, t) is not identically zero
 
-    def fill_B(self, model, data, q, t, B, c):  # pragma: no cover - interface
-        raise NotImplementedError
+    @abc.abstractmethod
+    def fill_B(self, model, data, q, t, B, c):
+        """Write this constraint's rows of B and c at (q, t)."""
 
-    def fill_drift(self, model, data, q, v, t, drift):  # pragma: no cover - interface
-        raise NotImplementedError
+    @abc.abstractmethod
+    def fill_drift(self, model, data, q, v, t, drift):
+        """Write Ḃ v + ċ at (q, v, t); called right after :meth:`fill_B` at the same q."""
 
     def fill(self, model, data, q, v, t, B, c, drift=None):
         """B, c and (if ``drift`` is given) Ḃ v + ċ in one call."""

@@ -27,6 +27,7 @@ Which stabilizers apply (all of them to every integrator here):
 """
 from __future__ import annotations
 
+import abc
 import math
 from dataclasses import dataclass, field
 
@@ -104,7 +105,7 @@ class IntegratorState:
         self.state.t = self.t0 + self.nstep * self.h
 
 
-class Integrator:
+class Integrator(abc.ABC):
     name = "integrator"
     order = 0
     fixed_step = True
@@ -112,8 +113,9 @@ class Integrator:
     def init(self, fun, state: State, h: float, space: Space) -> IntegratorState:
         return IntegratorState(state.copy(), float(h), fun, space, t0=float(state.t))
 
-    def step(self, s: IntegratorState) -> None:  # pragma: no cover - interface
-        raise NotImplementedError
+    @abc.abstractmethod
+    def step(self, s: IntegratorState) -> None:
+        """Advance ``s`` by one step of size ``s.h``."""
 
     def set_velocity(self, s: IntegratorState, v) -> None:
         s.state.v = v

@@ -44,16 +44,19 @@ def npz_bytes(arrays: dict) -> bytes:
     return buf.getvalue()
 
 
-def finite_json(o):
-    """``o`` with every non-finite float replaced by None (JSON has no NaN or Infinity)."""
+def finite_json(o, convert=None):
+    """``o`` with every non-finite float replaced by None (JSON has no NaN or Infinity);
+    ``convert`` may turn other objects into JSON-ready ones first."""
+    if convert is not None:
+        o = convert(o)
     if isinstance(o, dict):
-        return {k: finite_json(v) for k, v in o.items()}
+        return {k: finite_json(v, convert) for k, v in o.items()}
     if isinstance(o, (list, tuple)):
-        return [finite_json(v) for v in o]
+        return [finite_json(v, convert) for v in o]
     if isinstance(o, (float, np.floating)):
         return float(o) if np.isfinite(o) else None
     if isinstance(o, np.ndarray):
-        return finite_json(o.tolist())
+        return finite_json(o.tolist(), convert)
     return o
 
 

@@ -118,7 +118,10 @@ def _scores(results):
 
 
 def test_dask_local_cluster_gives_the_local_results():
-    distributed = pytest.importorskip("distributed", reason="dask.distributed is in the optional [bench] extra")
+    if os.environ.get("CI", "").lower() == "true":
+        import distributed            # CI installs the [bench] extra: a missing one is a failure
+    else:
+        distributed = pytest.importorskip("distributed", reason="dask.distributed is in the optional [bench] extra")
     points = _small_sweep()
     ex, _ = bench.make_executor("process", workers=2)
     with ex as pool:
@@ -175,7 +178,8 @@ def test_without_mujoco_the_peer_is_skipped_unless_ci(monkeypatch):
 
 
 def test_pybullet_disk_beside_pin_nh():
-    pytest.importorskip("pybullet", reason="pybullet is an optional peer (pip install pybullet)")
+    if os.environ.get("CI", "").lower() != "true":
+        pytest.importorskip("pybullet", reason="pybullet is in the optional [bench] extra")
     from pin_nh import peers
     pts, header, ref = bench.sweep_points("rolling_disk", quick=True)
     header = dict(header, T=1.0)
