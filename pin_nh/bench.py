@@ -817,13 +817,11 @@ def write(results, out, plots=True):
     out = Path(out)
     text = json.dumps(_strict(results), separators=(",", ":"), default=json_default, allow_nan=False)
     _atomic_write(out / "results.json", (text + "\n").encode())
-    os.chmod(out / "results.json", 0o644)
     if plots:
         for name, sc in results["scenes"].items():
             peers = [m for m in results.get("peers", {}).values() if m.get("scene") == name]
             plot_scene(name, sc["points"], out, peers=peers)
     _atomic_write(out / "report.md", markdown(results).encode())
-    os.chmod(out / "report.md", 0o644)
 
 
 # --------------------------------------------------------------------------------------------

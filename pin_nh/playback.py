@@ -469,9 +469,6 @@ def write_playback(path, robot_or_system, traj, **kw) -> PlaybackReport:
     page, info = playback_html(robot_or_system, traj, **kw)
     path = Path(path)
     _atomic_write(path, page)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(path, 0o666 & ~umask)  # a page to share: the usual file mode, not mkstemp's 0600
     return PlaybackReport(path=path, size_bytes=len(page), write_time_s=time.perf_counter() - t0, **info)
 
 

@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 
 ARRAYS = ("t", "q", "v", "constraint_residual", "energy", "work")
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
@@ -24,6 +26,7 @@ def _atomic_write(path: Path, data: bytes) -> None:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_UMASK)      # mkstemp makes 0600; give the usual mode
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

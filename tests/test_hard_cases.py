@@ -439,3 +439,12 @@ def test_interrupted_cli_run_writes_a_complete_trajectory(sig, tmp_path):
     # round-off grows with the heading angle (phi ~ t, hundreds of radians after a few seconds)
     assert traj.summary["max_constraint_residual_after_start"] <= 1e-10
     assert not [f for f in os.listdir(out) if f.startswith(".")]    # no temporary files left
+
+
+def test_written_files_get_the_usual_mode_not_mkstemps(tmp_path):
+    traj = get_scene("rolling_wheel").run(T=0.1)
+    files = traj.save(tmp_path)
+    umask = os.umask(0)
+    os.umask(umask)
+    for p in files.values():
+        assert (p.stat().st_mode & 0o777) == (0o666 & ~umask)
