@@ -66,35 +66,30 @@ def test_quick_errors_fall_with_dt_at_the_nominal_order(quick_wheel):
     assert max(p["max_residual"] for p in vc) < 1e-12 < min(p["max_residual"] for p in none)
 
 
-def test_tight_reference_matches_the_wheel_closed_form():
-    scene, make = bench._load("rolling_wheel")
+def _against_tight_run(name, reference, T, n, tol):
+    """The scene's independent reference and a tight DOP853 run agree over [0, T]."""
+    scene, make = bench._load(name)
     q0, v0 = bench.consistent_state(make(), scene.q0, scene.v0)
-    exact = bench._wheel_reference(scene, q0, v0, 2.0)
-    tight = bench.TightReference("rolling_wheel", q0, v0, 2.0)
-    t = np.linspace(0.0, 2.0, 23)
-    (qa, va), (qb, vb) = exact(t), tight(t)
-    assert np.abs(qa - qb).max() < 1e-9 and np.abs(va - vb).max() < 1e-9
+    ref = reference(scene, q0, v0, T)
+    tight = bench.TightReference(name, q0, v0, T)
+    t = np.linspace(0.0, T, n)
+    (qa, va), (qb, vb) = ref(t), tight(t)
+    assert np.abs(qa - qb).max() < tol and np.abs(va - vb).max() < tol
+    return ref
+
+
+def test_tight_reference_matches_the_wheel_closed_form():
+    _against_tight_run("rolling_wheel", bench._wheel_reference, 2.0, 23, 1e-9)
 
 
 def test_disk_steady_circle_matches_a_tight_run():
-    scene, make = bench._load("rolling_disk")
-    q0, v0 = bench.consistent_state(make(), scene.q0, scene.v0)
-    ref = bench._disk_reference(scene, q0, v0, 1.0)
+    ref = _against_tight_run("rolling_disk", bench._disk_reference, 1.0, 11, 1e-8)
     assert isinstance(ref, bench.SteadyCircleReference)
-    tight = bench.TightReference("rolling_disk", q0, v0, 1.0)
-    t = np.linspace(0.0, 1.0, 11)
-    (qa, va), (qb, vb) = ref(t), tight(t)
-    assert np.abs(qa - qb).max() < 1e-8 and np.abs(va - vb).max() < 1e-8
 
 
 def test_tight_reference_on_the_planar_group_matches_the_sleigh_closed_form():
-    scene, make = bench._load("chaplygin_sleigh")
-    q0, v0 = bench.consistent_state(make(), scene.q0, scene.v0)
-    exact = bench._sleigh_reference(scene, q0, v0, 3.0)
-    tight = bench.TightReference("chaplygin_sleigh", q0, v0, 3.0)   # six chart segments on SE(2)
-    t = np.linspace(0.0, 3.0, 31)
-    (qa, va), (qb, vb) = exact(t), tight(t)
-    assert np.abs(qa - qb).max() < 1e-9 and np.abs(va - vb).max() < 1e-9
+    # 3 s: six chart segments on SE(2)
+    _against_tight_run("chaplygin_sleigh", bench._sleigh_reference, 3.0, 31, 1e-9)
 
 
 def test_sleigh_reference_starts_at_the_scene_state():

@@ -98,6 +98,10 @@ def _check_projection(name, t, q, v, metric):
     return system, v1
 
 
+SCLERONOMIC_CASES = st.sampled_from(["wheel", "tilted", "sleigh", "diff_drive"]).flatmap(
+    lambda n: st.tuples(st.just(n), states(n)))
+
+
 @SETTINGS
 @given(st.sampled_from(sorted(SYSTEMS)).flatmap(lambda n: st.tuples(st.just(n), states(n))),
        st.sampled_from(["mass", "euclidean"]))
@@ -107,8 +111,7 @@ def test_projection_residual_and_idempotence(case, metric):
 
 
 @SETTINGS
-@given(st.sampled_from(["wheel", "tilted", "sleigh", "diff_drive"]).flatmap(
-    lambda n: st.tuples(st.just(n), states(n))))
+@given(SCLERONOMIC_CASES)
 def test_mass_projection_never_adds_kinetic_energy(case):
     name, (t, q, v) = case
     system, v1 = _check_projection(name, t, q, v, "mass")
@@ -122,8 +125,7 @@ def test_mass_projection_never_adds_kinetic_energy(case):
 
 
 @SETTINGS
-@given(st.sampled_from(["wheel", "tilted", "sleigh", "diff_drive"]).flatmap(
-    lambda n: st.tuples(st.just(n), states(n))))
+@given(SCLERONOMIC_CASES)
 def test_euclidean_projection_never_lengthens_v(case):
     name, (t, q, v) = case
     _, v1 = _check_projection(name, t, q, v, "euclidean")
