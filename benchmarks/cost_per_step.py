@@ -2,10 +2,14 @@
 
     python benchmarks/cost_per_step.py [--out DIR] [--steps N] [--repeat R] [--profile]
 
-Prints (medians over R repeats, CPU time by ``time.process_time``):
+Prints (CPU time by ``time.process_time``; every repeat times one bare ``pin.aba`` call and then
+each configuration back to back, and the ratios are taken within a repeat, so a neighbour's load
+on this shared machine moves both sides; the medians over R repeats are printed):
 
 1. rolling_wheel, AB3 + velocity correction (mass metric, Eq. 14/16): loop cost per step
-   divided by one bare ``pin.aba`` call on the same model (target <= 6);
+   divided by one bare ``pin.aba`` call on the same model (targets: <= 10, issue 2; <= 6,
+   issue 5), saving every step and every 100th, with the compiled kernel and with the Python
+   path (``kernel="python"``), and the kernel's speed-up;
 2. the velocity-correction overhead: AB3 step with it / AB3 step without it (target <= 1.2);
 3. per-step time of AB3 + velocity correction against nv for every built-in scene, and for
    scenes with locked joints also the full model (``lock_joints`` removed: those joints move
@@ -35,6 +39,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from pin_nh import kernel as compiled
 from pin_nh.scene import builtin_scenes, get_scene, load_scene
 from pin_nh.simulate import simulate
 
@@ -51,17 +56,45 @@ def aba_time(model, q, v, tau, calls=20000, repeat=7):
     return statistics.median(out)
 
 
-def step_time(scene, steps, repeat, dt, stabilizer="velocity_correction", save_every=1):
+def step_time(scene, steps, repeat, dt, stabilizer="velocity_correction", save_every=1, kernel="auto"):
     """Median CPU time per step of simulate()'s loop (``cpu_time_s / steps``)."""
     out = []
     for _ in range(repeat):
-        system = scene.system()
+        system = scene.system(kernel=kernel)
         tr = simulate(system, scene.q0, scene.v0, T=steps * dt, dt=dt, integrator="ab3", stabilizer=stabilizer,
                       save_every=save_every, scene=scene.name)
         if tr.status != "ok":
             raise RuntimeError(f"{scene.name}: {tr.message}")
         out.append(tr.summary["cpu_time_s"] / tr.summary["steps"])
     return statistics.median(out)
+
+
+# (label, stabilizer, save_every, kernel) of the wheel's headline figures
+WHEEL_RUNS = [(f"{stab}{'' if se == 1 else '_every_100'}_{k}", stab, se, k)
+              for k in ("auto", "python") for stab in ("velocity_correction", "none") for se in (1, 100)]
+
+
+def wheel_figures(steps, repeat):
+    """Per repeat: one aba timing, then every run of WHEEL_RUNS; medians of times and ratios."""
+    wheel = get_scene("rolling_wheel")
+    tau = np.array([2.0, 0.5, 0.3, 0.1])
+    times = {"aba": []}
+    ratios = {}
+    for _ in range(repeat):
+        t_aba = aba_time(wheel.robot.model, wheel.q0, wheel.v0, tau, repeat=1)
+        times["aba"].append(t_aba)
+        for label, stab, se, k in WHEEL_RUNS:
+            t = step_time(wheel, steps, 1, 0.01, stabilizer=stab, save_every=se, kernel=k)
+            times.setdefault(label, []).append(t)
+            ratios.setdefault(label, []).append(t / t_aba)
+        for se in ("", "_every_100"):
+            for k in ("auto", "python"):
+                ratios.setdefault(f"vc_overhead{se}_{k}", []).append(
+                    times[f"velocity_correction{se}_{k}"][-1] / times[f"none{se}_{k}"][-1])
+            ratios.setdefault(f"kernel_speedup{se}", []).append(
+                times[f"velocity_correction{se}_python"][-1] / times[f"velocity_correction{se}_auto"][-1])
+    med = statistics.median
+    return {k: med(v) for k, v in times.items()}, {k: med(v) for k, v in ratios.items()}
 
 
 def full_variant(name, path):
@@ -98,26 +131,25 @@ def main(argv=None):
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    wheel = get_scene("rolling_wheel")
-    m = wheel.robot.model
-    tau = np.array([2.0, 0.5, 0.3, 0.1])
-    t_aba = aba_time(m, wheel.q0, wheel.v0, tau, repeat=a.repeat)
-    t_vc = step_time(wheel, a.steps, a.repeat, 0.01)
-    t_vc_sparse = step_time(wheel, a.steps, a.repeat, 0.01, save_every=100)
-    t_none = step_time(wheel, a.steps, a.repeat, 0.01, stabilizer="none")
-    t_none_sparse = step_time(wheel, a.steps, a.repeat, 0.01, stabilizer="none", save_every=100)
-    res = {"aba_s": t_aba, "ab3_vc_step_s": t_vc, "ab3_vc_step_save_every_100_s": t_vc_sparse,
-           "ab3_none_step_s": t_none, "ab3_none_step_save_every_100_s": t_none_sparse,
-           "ratio_step_over_aba": t_vc / t_aba, "ratio_step_over_aba_save_every_100": t_vc_sparse / t_aba,
-           "vc_overhead": t_vc / t_none, "vc_overhead_save_every_100": t_vc_sparse / t_none_sparse}
-    print(f"rolling_wheel: one bare pin.aba call {t_aba * 1e6:.2f} us")
-    print(f"  AB3 + velocity correction: {t_vc * 1e6:.1f} us/step (saving every step), "
-          f"{t_vc_sparse * 1e6:.1f} us/step (every 100th)")
-    print(f"  AB3 alone:                 {t_none * 1e6:.1f} us/step, {t_none_sparse * 1e6:.1f} us/step")
-    print(f"  loop cost per step / aba:  {res['ratio_step_over_aba']:.1f} "
-          f"({res['ratio_step_over_aba_save_every_100']:.1f} saving every 100th)   target <= 6")
-    print(f"  velocity-correction overhead: {res['vc_overhead']:.2f} "
-          f"({res['vc_overhead_save_every_100']:.2f} saving every 100th)   target <= 1.2")
+    t, r = wheel_figures(a.steps, a.repeat)
+    kern = compiled.status()
+    res = {"kernel": kern, "times_s": t, "ratios": r,
+           "aba_s": t["aba"], "ratio_step_over_aba": r["velocity_correction_auto"],
+           "ratio_step_over_aba_save_every_100": r["velocity_correction_every_100_auto"],
+           "vc_overhead": r["vc_overhead_auto"], "vc_overhead_save_every_100": r["vc_overhead_every_100_auto"]}
+    us = {k: v * 1e6 for k, v in t.items()}
+    print(f"rolling_wheel: one bare pin.aba call {us['aba']:.2f} us   (kernel: {kern})")
+    print("                              saving every step     every 100th")
+    for k, what in (("auto", "compiled kernel"), ("python", "Python path")):
+        for stab, lab in (("velocity_correction", "AB3 + velocity correction"), ("none", "AB3 alone")):
+            print(f"  {lab:26s} {what:15s} {us[f'{stab}_{k}']:6.1f} us = {r[f'{stab}_{k}']:5.1f} x aba   "
+                  f"{us[f'{stab}_every_100_{k}']:6.1f} us = {r[f'{stab}_every_100_{k}']:5.1f} x aba")
+    print(f"  loop cost per step / aba (AB3 + velocity correction): {r['velocity_correction_auto']:.1f} "
+          f"({r['velocity_correction_every_100_auto']:.1f} saving every 100th)   targets <= 10 (issue 2), <= 6 (issue 5)")
+    print(f"  velocity-correction overhead: {r['vc_overhead_auto']:.2f} ({r['vc_overhead_every_100_auto']:.2f} saving "
+          f"every 100th; Python path {r['vc_overhead_python']:.2f} / {r['vc_overhead_every_100_python']:.2f})   target <= 1.2")
+    print(f"  compiled kernel speed-up over the Python path: {r['kernel_speedup']:.2f} "
+          f"({r['kernel_speedup_every_100']:.2f} saving every 100th)")
 
     rows = []
     for name, path in builtin_scenes().items():

@@ -19,6 +19,13 @@ every ``rank_check_interval`` right-hand sides, or whenever the kept rows stop b
 independent (the Cholesky factor breaks down) or a projected velocity leaves a dropped row
 violated. The generalized constraint force f = Bᵀλ is unique; :meth:`multipliers` returns the
 minimum-norm λ over all rows (least squares with the same relative tolerance).
+
+Compiled kernel
+---------------
+With rolling and fixed-ground skate contacts only, one right-hand side and one mass-metric
+projection are each a single C++ call (:mod:`pin_nh.kernel`): the same Pinocchio algorithms
+and contact formulas, on the same ``data`` and buffers. ``kernel="python"`` keeps every step
+in the Python path (the reference).
 """
 from __future__ import annotations
 
@@ -29,7 +36,8 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg
 
-from .errors import InputError
+from .errors import ConstraintError, InputError
+from .kernel import make_kernel
 
 
 class ConstrainedSystem:
@@ -41,9 +49,12 @@ class ConstrainedSystem:
     constraints : sequence of :class:`pin_nh.constraints.Constraint`.
     forces : optional ``tau(t, q, v) -> array(nv)`` of applied generalized forces (joint
         torques). Their power τ·v enters the energy balance H = H0 + W.
+    kernel : "auto" (the compiled kernel when it covers the constraints), "compiled" (an error
+        if it does not) or "python"; see :mod:`pin_nh.kernel`.
     """
 
-    def __init__(self, robot, constraints=(), forces=None, rank_rtol=1e-10, rank_check_interval=200):
+    def __init__(self, robot, constraints=(), forces=None, rank_rtol=1e-10, rank_check_interval=200,
+                 kernel="auto"):
         self.robot = robot
         self.model = robot.model
         self.data = robot.model.createData()
@@ -77,6 +88,7 @@ class ConstrainedSystem:
         self.tau = np.zeros(self.nv)
         self._zero = np.zeros(self.nv)
         self._at = None              # what ``data`` holds: (q, t, with M) - see _positions
+        self.kernel = make_kernel(self, kernel)
 
     # --- applied forces and energies ---------------------------------------------------
     def applied(self, t, q, v):
@@ -101,24 +113,37 @@ class ConstrainedSystem:
     # (q_{n+1}, ṽ) - what every step of a fixed-step method does - then computes the joint
     # Jacobians, M and B once. Callers never modify a q array in place after passing it.
     def _fill_B(self, q, t):
+        if self.kernel is not None and self.kernel.fill_B():
+            return
         model, data = self.model, self.data
-        for con, B, c, _ in self._views:
+        for con, B, c, _ in self._views:     # (after a kernel failure: raises the contact's error)
             con.fill_B(model, data, q, t, B, c)
 
     def _fill_drift(self, q, v, t):
+        if self.kernel is not None:
+            self.kernel.fill_drift()
+            return
         model, data = self.model, self.data
         for con, _, _, d in self._views:
             con.fill_drift(model, data, q, v, t, d)
 
+    def _cached(self, q, t, with_M):
+        at = self._at
+        return at is not None and at[0] is q and at[1] == t and (at[2] or not with_M)
+
     def _positions(self, q, t, with_M):
         """Joint Jacobians (and M if asked) at q, and B, c filled; reused when already there."""
-        at = self._at
-        if at is not None and at[0] is q and at[1] == t and (at[2] or not with_M):
+        if self._cached(q, t, with_M):
             return
-        pin.computeJointJacobians(self.model, self.data, q)
-        if with_M:
-            pin.crba(self.model, self.data, q)
-        self._fill_B(q, t)
+        self._at = None
+        if self.kernel is not None:
+            if not self.kernel.positions(q, with_M):
+                self._fill_B(q, t)
+        else:
+            pin.computeJointJacobians(self.model, self.data, q)
+            if with_M:
+                pin.crba(self.model, self.data, q)
+            self._fill_B(q, t)
         self._at = (q, t, with_M)
 
     def evaluate(self, t, q, v=None, drift=False):
@@ -142,6 +167,13 @@ class ConstrainedSystem:
             r += self.c
         return math.sqrt(r @ r)
 
+    def measure(self, t, q, v):
+        """(‖B v + c‖₂, H) at (t, q, v): what a saved state records; one kernel call when the
+        kinematics of (q, t) with M are already in ``data`` (after a step's projection)."""
+        if self.kernel is not None and self._cached(q, t, True):
+            return self.kernel.measure(v)
+        return self.residual(t, q, v), self.energy(q, v)
+
     def mobility(self, t=None, q=None) -> int:
         """nv − rank(B): how many independent velocities the constraints leave (at (q, t) if
         given, else at the last row selection). 0 means the constraints are inconsistent
@@ -157,6 +189,9 @@ class ConstrainedSystem:
         Both from symmetric eigenvalues, B M⁻¹ Bᵀ formed with Pinocchio's M⁻¹ (two small
         LAPACK calls: this runs during simulations); values are meaningful up to ~1/eps.
         """
+        if self.kernel is not None:
+            self._positions(q, t, True)
+            return self.kernel.conditioning()
         B = None
         if self.m and self.rank:
             self.evaluate(t, q)
@@ -192,6 +227,8 @@ class ConstrainedSystem:
         self._Bmax = float(np.abs(self.B).max())
         if rows is not None:
             self._kept_buf = (np.empty((rank, self.nv)), np.empty(rank), np.empty(rank))
+        if self.kernel is not None:
+            self.kernel.set_rows(range(self.m) if rows is None else rows.tolist())
 
     def _kept(self, c=True, drift=True):
         """B (and c, drift if asked) on the kept rows: the arrays themselves when all rows are
@@ -219,8 +256,9 @@ class ConstrainedSystem:
         tau = self.applied(t, q, v)
         if self.m == 0:
             return pin.aba(model, data, q, v, tau), float(tau @ v)
-        at = self._at
-        if at is not None and at[0] is q and at[1] == t and at[2]:
+        if self.kernel is not None:
+            return self._rhs_kernel(t, q, v, tau, gamma)
+        if self._cached(q, t, True):
             pin.nonLinearEffects(model, data, q, v)          # M, J and B are those of q already
             pin.forwardKinematics(model, data, q, v, self._zero)
         else:
@@ -246,9 +284,38 @@ class ConstrainedSystem:
         self._lam_pin = lam
         return a, float(tau @ v + lam @ (B @ v))      # forwardDynamics returns a new array
 
+    def _kernel_failed(self, q, t):
+        """A kernel call found a degenerate contact: the Python fill raises its own message."""
+        self._fill_B(q, t)
+        raise ConstraintError(f"{self.constraints[self.kernel.failed].describe()}: degenerate contact geometry")
+
+    def _rhs_kernel(self, t, q, v, tau, gamma):
+        """:meth:`rhs` in one kernel call (same steps: kinematics, B, drift, KKT on the kept rows)."""
+        kernel = self.kernel
+        reuse = self._cached(q, t, True)
+        self._at = None
+        out = kernel.rhs(q, v, tau, reuse, gamma)
+        if out is None:
+            self._kernel_failed(q, t)
+        self._at = (q, t, True)
+        self._since_check += 1
+        if self.rank_checks == 0 or self._since_check >= self.rank_check_interval:
+            rows = self.rows
+            self.select_rows()                # on B of q, which the kernel just filled
+            if (rows is None) != (self.rows is None) or (rows is not None and not np.array_equal(rows, self.rows)):
+                out = kernel.rhs(q, v, tau, True, gamma)
+        self._lam_pin = None                  # in the kernel until asked for
+        a, power = out
+        if not math.isfinite(a @ a):
+            self.select_rows()
+            a, power = kernel.rhs(q, v, tau, True, gamma)
+        return a, power
+
     @property
     def lam(self):
         """Multipliers of the kept rows for the last :meth:`rhs`, with the paper's sign (Eq. 1)."""
+        if self._lam_pin is None:
+            self._lam_pin = self.kernel.lam()
         return -self._lam_pin
 
     def multipliers(self, t, q, v, gamma=0.0):
@@ -280,6 +347,8 @@ class ConstrainedSystem:
         if self.rank_checks == 0:
             self.select_rows(t, q)
         mass = metric == "mass"
+        if mass and self.kernel is not None:
+            return self._project_kernel(t, q, v)
         self._positions(q, t, mass)
         for attempt in range(2):
             if self.rank == 0:
@@ -309,6 +378,25 @@ class ConstrainedSystem:
                 full += self.c
             scale = 1.0 + self._Bmax * (math.sqrt(v @ v) + math.sqrt(v_new @ v_new))
             if math.sqrt(full @ full) <= self.dropped_row_rtol * scale:
+                break
+            self.select_rows()
+        return v_new
+
+    def _project_kernel(self, t, q, v):
+        """:meth:`project` (mass metric, c = 0) in one kernel call: Pinocchio's impulseDynamics on
+        the kept rows, with the same check that dropped rows follow."""
+        for attempt in range(2):
+            reuse = self._cached(q, t, True)
+            self._at = None
+            out = self.kernel.project(q, v, reuse)
+            if out is None:
+                self._kernel_failed(q, t)
+            self._at = (q, t, True)
+            v_new, full = out
+            if self.rows is None or attempt == 1:
+                break
+            scale = 1.0 + self._Bmax * (math.sqrt(v @ v) + math.sqrt(v_new @ v_new))
+            if full <= self.dropped_row_rtol * scale:
                 break
             self.select_rows()
         return v_new

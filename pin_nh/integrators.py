@@ -220,8 +220,9 @@ class AB3(Integrator):
     x_{n+1} = x_n + h (23 f_n - 16 f_{n-1} + 5 f_{n-2}) / 12. One evaluation per step once
     started. Its stability interval on the negative real axis is [-6/11, 0]: with Baumgarte
     (Eq. 3) the constraint error decays like e^{-γt} only while hγ < 6/11.
-    The history is a ring of the last three (v, a, power) at the start of past steps (and
-    their q on a Lie group, where past velocities are mapped into the chart at q_n).
+    The history is a ring of the last three f = (v, a) at the start of past steps, one row
+    [v a] each, with their powers (and their q on a Lie group, where past velocities are
+    mapped into the chart at q_n).
     """
     name, order = "ab3", 3
     _starter = RK4()
@@ -230,12 +231,13 @@ class AB3(Integrator):
         s = super().init(fun, state, h, space)
         n = state.v.size
         s.extra["rk4"] = self._starter.init(fun, state, h, space)
-        s.extra["V"], s.extra["A"], s.extra["P"] = np.zeros((3, n)), np.zeros((3, n)), np.zeros(3)
+        s.extra["F"], s.extra["P"] = np.zeros((3, 2 * n)), [0.0, 0.0, 0.0]
         s.extra["Q"] = [None, None, None]
         s.extra["h"] = h
         w = h * np.array([23.0, -16.0, 5.0]) / 12.0
         # weights by ring slot when the newest entry sits in slot k: slot k-j gets w[j]
         s.extra["W"] = [np.array([w[(k - i) % 3] for i in range(3)]) for k in range(3)]
+        s.extra["Wp"] = [tuple(float(x) for x in wk) for wk in s.extra["W"]]
         return s
 
     def step(self, s):
@@ -243,8 +245,12 @@ class AB3(Integrator):
         a, p = s.fun(x.t, x.q, x.v)
         s.nfev += 1
         k = s.nstep % 3
-        V, A, P = e["V"], e["A"], e["P"]
-        V[k], A[k], P[k] = x.v, a, p
+        F, P = e["F"], e["P"]
+        n = x.v.size
+        row = F[k]
+        row[:n] = x.v
+        row[n:] = a
+        P[k] = p
         e["Q"][k] = x.q
         if s.nstep < 2 or s.h != e["h"]:
             r = e["rk4"]
@@ -259,16 +265,18 @@ class AB3(Integrator):
         else:
             w = e["W"][k]
             space = s.space
+            inc = w @ F                      # [Σ w_j v_j, Σ w_j a_j]
             if space.vector_space:
-                dq = w @ V
+                dq = inc[:n]
             else:
                 Q = e["Q"]
                 dq = w[k] * x.v
                 for j in ((k - 1) % 3, (k - 2) % 3):
-                    dq = dq + w[j] * space.chart_velocity(x.q, Q[j], V[j])
+                    dq = dq + w[j] * space.chart_velocity(x.q, Q[j], F[j, :n])
             x.q = space.advance(x.q, dq)
-            x.v = x.v + w @ A
-            x.w = x.w + float(w @ P)
+            x.v = x.v + inc[n:]
+            w0, w1, w2 = e["Wp"][k]
+            x.w = x.w + (w0 * P[0] + w1 * P[1] + w2 * P[2])
         s.advance_time()
 
 

@@ -134,9 +134,13 @@ class _ContactHeight:
     def add(self, system, t, q):
         if not self.contacts:
             return
-        pin.forwardKinematics(system.model, system.data, q)
-        for con in self.contacts:
-            z = float(con.point(system.model, system.data)[2])
+        if system.kernel is not None:
+            system.evaluate(t, q)              # B at q (usually there already): the contact frames
+            zs = system.kernel.heights().tolist()
+        else:
+            pin.forwardKinematics(system.model, system.data, q)
+            zs = [float(con.point(system.model, system.data)[2]) for con in self.contacts]
+        for con, z in zip(self.contacts, zs):
             if abs(z) > self.worst[0]:
                 self.worst = (abs(z), con.name, float(t))
             if self.first is None and abs(z) > self.tol * max(1.0, con.radius):
@@ -241,15 +245,16 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
             x = s.state
             k += 1
             last = (k == nsteps) if integ.fixed_step else (x.t >= t_end - 1e-12 * max(1.0, abs(t_end)))
-            # one dot product per step: any NaN or Inf (or an overflow) makes it non-finite
-            if not math.isfinite(x.v @ x.v + x.q @ x.q + x.w):
+            # W is integrated from τ·v and λ·(B v) at every step's start, so a NaN or Inf in q or v
+            # reaches it within two steps (0·NaN is NaN); one float test per step, the whole state
+            # is tested at every saved one
+            if not math.isfinite(x.w):
                 status, message = "diverged", f"non-finite state at t = {x.t:.6g} (step {k})"
                 break
             if k % save_every == 0 or last:
-                res = system.residual(x.t, x.q, x.v)
-                H = system.energy(x.q, x.v)
-                if not (math.isfinite(res) and math.isfinite(H)):
-                    status, message = "diverged", f"non-finite residual or energy at t = {x.t:.6g} (step {k})"
+                res, H = system.measure(x.t, x.q, x.v)
+                if not math.isfinite(res + H + x.v @ x.v + x.q @ x.q):
+                    status, message = "diverged", f"non-finite state, residual or energy at t = {x.t:.6g} (step {k})"
                     break
                 rec.add(x, res, H)
                 if res > max_residual:

@@ -1,0 +1,375 @@
+// Compiled per-step kernel of pin_nh's ConstrainedSystem (see pin_nh/kernel.py).
+//
+// The same formulas as RollingContact / SkateContact in pin_nh/constraints.py (B, and the drift
+// Ḃv of a contact point that moves over the wheel), fused with the Pinocchio calls of one
+// right-hand side (Eq. 1-2, Baumgarte Eq. 3) and of one velocity projection in the mass metric
+// (Eq. 14/16 as an inelastic impulse), so that a step costs a few C++ calls instead of a few
+// dozen Python ones. It works on the Python objects' own pinocchio::Model and Data (extracted
+// through Pinocchio's boost.python converters) and writes B and the drift into the system's
+// numpy buffers, so every Python consumer of `data`, `B` and `drift` sees the same state as
+// with the Python path. The Python implementation stays the reference: tests compare both.
+#include <pinocchio/multibody.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/energy.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+#include <pinocchio/algorithm/compute-all-terms.hpp>
+#include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/contact-dynamics.hpp>
+
+#include <Eigen/Eigenvalues>
+
+#include <boost/python.hpp>
+#include <eigenpy/eigenpy.hpp>
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <vector>
+
+namespace bp = boost::python;
+namespace pin = pinocchio;
+
+namespace {
+
+typedef pin::Model Model;
+typedef pin::Data Data;
+typedef Eigen::VectorXd Vector;
+typedef Eigen::Ref<const Eigen::VectorXd> VectorIn;
+typedef Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> RowMatrix;
+
+enum Kind { ROLLING = 0, SKATE = 1 };
+
+// One contact and what fill_B computed for the drift at the same q.
+struct Contact {
+  Kind kind;
+  pin::Index id;  // joint id (rolling) or frame id (skate)
+  int iv;         // rolling: velocity index of the wheel joint
+  double radius;  // rolling
+  Eigen::Vector3d direction;  // skate: blade direction in the frame
+  // geometry at the last fill_B
+  double ax, ay, az, n, sx, sy, sz, t1x, t1y, t2x, t2y;  // rolling
+  double bx, by, bz, hn, nx, ny;                         // skate
+};
+
+// A numpy array's memory, kept exported for the kernel's lifetime (the array cannot be resized).
+class Buffer {
+ public:
+  Buffer() { view_.obj = nullptr; }
+  void attach(bp::object array, Py_ssize_t size, const char* what) {
+    if (PyObject_GetBuffer(array.ptr(), &view_, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) != 0)
+      bp::throw_error_already_set();
+    if (view_.itemsize != sizeof(double) || std::string(view_.format) != "d" ||
+        view_.len != size * static_cast<Py_ssize_t>(sizeof(double))) {
+      PyBuffer_Release(&view_);
+      throw std::invalid_argument(std::string(what) + ": expected a C-contiguous float64 array of the right size");
+    }
+  }
+  ~Buffer() {
+    if (view_.obj) PyBuffer_Release(&view_);
+  }
+  double* data() const { return static_cast<double*>(view_.buf); }
+
+ private:
+  Py_buffer view_;
+};
+
+class Kernel {
+ public:
+  Kernel(bp::object model, bp::object data, bp::object B, bp::object drift, bp::list contacts)
+      : model_obj_(model), data_obj_(data),
+        model_(bp::extract<const Model&>(model)()), data_(bp::extract<Data&>(data)()) {
+    const int nv = model_.nv;
+    for (bp::ssize_t k = 0; k < bp::len(contacts); ++k) {
+      bp::object c = contacts[k];
+      Contact con = Contact();
+      const std::string kind = bp::extract<std::string>(c[0]);
+      if (kind == "rolling") {
+        con.kind = ROLLING;
+        con.id = bp::extract<int>(c[1]);
+        con.iv = bp::extract<int>(c[2]);
+        con.radius = bp::extract<double>(c[3]);
+        if (con.id <= 0 || con.id >= static_cast<pin::Index>(model_.njoints) || con.iv < 0 || con.iv >= nv)
+          throw std::invalid_argument("rolling contact: joint id or velocity index out of range");
+        rows_per_.push_back(2);
+      } else if (kind == "skate") {
+        con.kind = SKATE;
+        con.id = bp::extract<int>(c[1]);
+        for (int i = 0; i < 3; ++i) con.direction[i] = bp::extract<double>(c[2][i]);
+        if (con.id >= static_cast<pin::Index>(model_.nframes))
+          throw std::invalid_argument("skate contact: frame id out of range");
+        rows_per_.push_back(1);
+      } else {
+        throw std::invalid_argument("contact kind must be 'rolling' or 'skate', got '" + kind + "'");
+      }
+      contacts_.push_back(con);
+      m_ += rows_per_.back();
+    }
+    B_.attach(B, static_cast<Py_ssize_t>(m_) * nv, "B");
+    drift_.attach(drift, m_, "drift");
+    J_.setZero(6, nv);
+    zero_.setZero(nv);
+    for (int r = 0; r < m_; ++r) kept_.push_back(r);
+    resize_kept();
+  }
+
+  int rows() const { return m_; }
+  int failed() const { return failed_; }
+
+  // The kept (linearly independent) rows, as indices into B; none kept: no constraint acts.
+  void set_rows(bp::object rows) {
+    std::vector<int> kept;
+    const bp::ssize_t n = bp::len(rows);
+    for (bp::ssize_t k = 0; k < n; ++k) {
+      const int r = bp::extract<int>(rows[k]);
+      if (r < 0 || r >= m_) throw std::invalid_argument("kept row index out of range");
+      kept.push_back(r);
+    }
+    kept_.swap(kept);
+    resize_kept();
+  }
+
+  // B at the kinematics in data (joint placements and Jacobians); false (and failed() = index of
+  // the contact) when a wheel lies flat or a blade is vertical.
+  bool fill_B() {
+    Eigen::Map<RowMatrix> B(B_.data(), m_, model_.nv);
+    int row = 0;
+    for (std::size_t k = 0; k < contacts_.size(); ++k) {
+      Contact& con = contacts_[k];
+      if (!(con.kind == ROLLING ? rolling_B(con, B, row) : skate_B(con, B, row))) {
+        failed_ = static_cast<int>(k);
+        return false;
+      }
+      row += rows_per_[k];
+    }
+    failed_ = -1;
+    return true;
+  }
+
+  // Ḃ v at the kinematics of (q, v) with zero joint acceleration in data; after fill_B at q.
+  void fill_drift() {
+    double* d = drift_.data();
+    int row = 0;
+    for (std::size_t k = 0; k < contacts_.size(); ++k) {
+      if (contacts_[k].kind == ROLLING)
+        rolling_drift(contacts_[k], d + row);
+      else
+        skate_drift(contacts_[k], d + row);
+      row += rows_per_[k];
+    }
+  }
+
+  // Joint Jacobians (and M) at q, then B.
+  bool positions(const VectorIn& q, bool with_M) {
+    pin::computeJointJacobians(model_, data_, q);
+    if (with_M) {
+      pin::crba(model_, data_, q, pin::Convention::LOCAL);
+      symmetrize();
+    }
+    return fill_B();
+  }
+
+  // Eq. 1-2 (and Eq. 3 with gamma > 0) at (q, v) for the applied forces tau: (a, power, λ_pin), or
+  // None when a contact is degenerate. reuse: data already holds M, the Jacobians and B of q.
+  bp::object rhs(const VectorIn& q, const VectorIn& v, const VectorIn& tau, bool reuse, double gamma) {
+    if (reuse) {
+      pin::nonLinearEffects(model_, data_, q, v);
+      pin::forwardKinematics(model_, data_, q, v, zero_);
+    } else {
+      pin::computeAllTerms(model_, data_, q, v);
+      symmetrize();
+      if (!fill_B()) return bp::object();
+    }
+    fill_drift();
+    if (kept_.empty()) {  // rank 0: unconstrained
+      pin::aba(model_, data_, q, v, tau);
+      lam_.resize(0);
+      return bp::make_tuple(Vector(data_.ddq), tau.dot(v));
+    }
+    gather();
+    if (gamma != 0.0) dk_.noalias() += gamma * (Bk_ * v);
+    pin::forwardDynamics(model_, data_, tau, Bk_, dk_, 0.0);
+    const double power = tau.dot(v) + data_.lambda_c.dot(Bk_ * v);
+    lam_ = data_.lambda_c;
+    return bp::make_tuple(Vector(data_.ddq), power);
+  }
+
+  // Multipliers of the kept rows at the last rhs, Pinocchio's sign (M a + b = τ + Bᵀ λ_pin).
+  Vector lam() const { return lam_; }
+
+  // 2-norm condition numbers of M and of B M⁻¹ Bᵀ on the kept rows, at the M and B in data and
+  // the buffers (as ConstrainedSystem.condition_numbers: inf when singular, 1 without rows).
+  bp::tuple conditioning() {
+    const double inf = std::numeric_limits<double>::infinity();
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> em(data_.M, Eigen::EigenvaluesOnly);
+    const Vector& ev = em.eigenvalues();
+    const double cond_M = ev[0] > 0 ? ev[ev.size() - 1] / ev[0] : inf;
+    if (kept_.empty()) return bp::make_tuple(cond_M, 1.0);
+    if (!(ev[0] > 0)) return bp::make_tuple(cond_M, inf);
+    gather();
+    const Eigen::MatrixXd G = Bk_ * Eigen::LLT<Eigen::MatrixXd>(data_.M).solve(Bk_.transpose());
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eg(G, Eigen::EigenvaluesOnly);
+    const Vector& gv = eg.eigenvalues();
+    return bp::make_tuple(cond_M, gv[0] > 0 ? gv[gv.size() - 1] / gv[0] : inf);
+  }
+
+  // Heights z of the rolling contacts' geometric contact points C + r d (d_z = -n) at the last
+  // fill_B, in the order of the rolling contacts.
+  Vector heights() const {
+    std::vector<double> z;
+    for (const Contact& c : contacts_)
+      if (c.kind == ROLLING) z.push_back(data_.oMi[c.id].translation()[2] - c.radius * c.n);
+    return Eigen::Map<const Vector>(z.data(), static_cast<Eigen::Index>(z.size()));
+  }
+
+  // (‖B v‖, H = ½ vᵀ M v + U) at the configuration data holds with M (after rhs or project).
+  bp::tuple measure(const VectorIn& v) {
+    Eigen::Map<RowMatrix> B(B_.data(), m_, model_.nv);
+    const double T = 0.5 * v.dot(data_.M * v);
+    return bp::make_tuple((B * v).norm(), T + pin::computePotentialEnergy(model_, data_));
+  }
+
+  // Eq. 14/16 in the mass metric on the kept rows (c = 0): (ṽ, ‖B ṽ‖ over all rows), or None when
+  // a contact is degenerate. reuse: data already holds M, the Jacobians and B of q.
+  bp::object project(const VectorIn& q, const VectorIn& v, bool reuse) {
+    if (!reuse && !positions(q, true)) return bp::object();
+    if (kept_.empty()) return bp::make_tuple(Vector(v), 0.0);
+    gather();
+    pin::impulseDynamics(model_, data_, v, Bk_, 0.0, 0.0);
+    Eigen::Map<RowMatrix> B(B_.data(), m_, model_.nv);
+    const double full = (B * data_.dq_after).norm();
+    return bp::make_tuple(Vector(data_.dq_after), full);
+  }
+
+ private:
+  void resize_kept() {
+    Bk_.setZero(static_cast<Eigen::Index>(kept_.size()), model_.nv);
+    dk_.setZero(static_cast<Eigen::Index>(kept_.size()));
+  }
+
+  void symmetrize() { data_.M.triangularView<Eigen::StrictlyLower>() = data_.M.transpose().triangularView<Eigen::StrictlyLower>(); }
+
+  void gather() {
+    Eigen::Map<RowMatrix> B(B_.data(), m_, model_.nv);
+    const double* d = drift_.data();
+    for (std::size_t i = 0; i < kept_.size(); ++i) {
+      Bk_.row(static_cast<Eigen::Index>(i)) = B.row(kept_[i]);
+      dk_[static_cast<Eigen::Index>(i)] = d[kept_[i]];
+    }
+  }
+
+  // RollingContact.fill_B: rows tᵢᵀ (v_C + ω × s) = [tᵢ, -tᵢ skew(s)] J, s = r d.
+  bool rolling_B(Contact& c, Eigen::Map<RowMatrix>& B, int row) {
+    J_.setZero();
+    pin::getJointJacobian(model_, data_, static_cast<pin::JointIndex>(c.id), pin::LOCAL_WORLD_ALIGNED, J_);
+    c.ax = J_(3, c.iv);
+    c.ay = J_(4, c.iv);
+    c.az = J_(5, c.iv);
+    c.n = std::hypot(c.ax, c.ay);
+    if (c.n < 1e-6) return false;
+    c.t2x = c.ax / c.n;
+    c.t2y = c.ay / c.n;
+    c.t1x = c.t2y;
+    c.t1y = -c.t2x;
+    c.sx = c.radius * c.az * c.t2x;
+    c.sy = c.radius * c.az * c.t2y;
+    c.sz = -c.radius * c.n;
+    Eigen::Matrix<double, 2, 6> T;
+    T << c.t1x, c.t1y, 0.0, -c.t1y * c.sz, c.t1x * c.sz, c.t1y * c.sx - c.t1x * c.sy,
+         c.t2x, c.t2y, 0.0, -c.t2y * c.sz, c.t2x * c.sz, c.t2y * c.sx - c.t2x * c.sy;
+    B.middleRows(row, 2).noalias() = T * J_;
+    return true;
+  }
+
+  // RollingContact.fill_drift: tᵢᵀ (a_C + α × s + ω × ṡ) + ṫᵢᵀ (v_C + ω × s), ṡ from ȧ = ω × a.
+  void rolling_drift(const Contact& c, double* out) {
+    const pin::Motion vel = pin::getVelocity(model_, data_, static_cast<pin::JointIndex>(c.id), pin::LOCAL_WORLD_ALIGNED);
+    const pin::Motion acc =
+        pin::getClassicalAcceleration(model_, data_, static_cast<pin::JointIndex>(c.id), pin::LOCAL_WORLD_ALIGNED);
+    const double vx = vel.linear()[0], vy = vel.linear()[1];
+    const double wx = vel.angular()[0], wy = vel.angular()[1], wz = vel.angular()[2];
+    const double cx = acc.linear()[0], cy = acc.linear()[1];
+    const double alx = acc.angular()[0], aly = acc.angular()[1], alz = acc.angular()[2];
+    const double r = c.radius;
+    const double adx = wy * c.az - wz * c.ay, ady = wz * c.ax - wx * c.az, adz = wx * c.ay - wy * c.ax;
+    const double nd = c.t2x * adx + c.t2y * ady;
+    const double t2dx = (adx - c.t2x * nd) / c.n, t2dy = (ady - c.t2y * nd) / c.n;
+    const double sdx = r * (adz * c.t2x + c.az * t2dx), sdy = r * (adz * c.t2y + c.az * t2dy), sdz = -r * nd;
+    const double gx = cx + (aly * c.sz - alz * c.sy) + (wy * sdz - wz * sdy);
+    const double gy = cy + (alz * c.sx - alx * c.sz) + (wz * sdx - wx * sdz);
+    const double ux = vx + (wy * c.sz - wz * c.sy);
+    const double uy = vy + (wz * c.sx - wx * c.sz);
+    out[0] = c.t1x * gx + c.t1y * gy + t2dy * ux - t2dx * uy;
+    out[1] = c.t2x * gx + c.t2y * gy + t2dx * ux + t2dy * uy;
+  }
+
+  // SkateContact.fill_B (fixed ground): nᵀ J_lin, n the ground normal of the blade.
+  bool skate_B(Contact& c, Eigen::Map<RowMatrix>& B, int row) {
+    const pin::FrameIndex fid = static_cast<pin::FrameIndex>(c.id);
+    const pin::SE3& oMf = pin::updateFramePlacement(model_, data_, fid);
+    const Eigen::Vector3d b = oMf.rotation() * c.direction;
+    c.bx = b[0];
+    c.by = b[1];
+    c.bz = b[2];
+    c.hn = std::hypot(c.bx, c.by);
+    if (c.hn < 1e-9) return false;
+    c.nx = -c.by / c.hn;
+    c.ny = c.bx / c.hn;
+    J_.setZero();
+    pin::getFrameJacobian(model_, data_, fid, pin::LOCAL_WORLD_ALIGNED, J_);
+    B.row(row).noalias() = c.nx * J_.row(0) + c.ny * J_.row(1);
+    return true;
+  }
+
+  // SkateContact.fill_drift (fixed ground): nᵀ a_p + ṅᵀ v_p, ṅ from ḃ = ω × b.
+  void skate_drift(const Contact& c, double* out) {
+    const pin::FrameIndex fid = static_cast<pin::FrameIndex>(c.id);
+    const pin::Motion acc = pin::getFrameClassicalAcceleration(model_, data_, fid, pin::LOCAL_WORLD_ALIGNED);
+    const pin::Motion vel = pin::getFrameVelocity(model_, data_, fid, pin::LOCAL_WORLD_ALIGNED);
+    const double w0 = vel.angular()[0], w1 = vel.angular()[1], w2 = vel.angular()[2];
+    const double bd0 = w1 * c.bz - w2 * c.by, bd1 = w2 * c.bx - w0 * c.bz;
+    const double hx = c.bx / c.hn, hy = c.by / c.hn;
+    const double proj = hx * bd0 + hy * bd1;
+    const double dhx = (bd0 - proj * hx) / c.hn, dhy = (bd1 - proj * hy) / c.hn;
+    out[0] = c.nx * acc.linear()[0] + c.ny * acc.linear()[1] + (-dhy) * vel.linear()[0] + dhx * vel.linear()[1];
+  }
+
+  bp::object model_obj_, data_obj_;  // keep the Python objects (and so Model and Data) alive
+  const Model& model_;
+  Data& data_;
+  std::vector<Contact> contacts_;
+  std::vector<int> rows_per_;
+  std::vector<int> kept_;
+  int m_ = 0;
+  int failed_ = -1;
+  Buffer B_, drift_;
+  pin::Data::Matrix6x J_;
+  Eigen::MatrixXd Bk_;
+  Vector dk_, zero_, lam_;
+};
+
+}  // namespace
+
+BOOST_PYTHON_MODULE(_kernel) {
+  bp::import("pinocchio");  // its converters for Model, Data and Eigen arrays
+  bp::scope().attr("pinocchio_version") = PINOCCHIO_VERSION;
+  bp::scope().attr("eigenpy_version") = EIGENPY_VERSION;
+  bp::class_<Kernel, boost::noncopyable>(
+      "Kernel", "Fused rhs / projection of a ConstrainedSystem with rolling and skate contacts.",
+      bp::init<bp::object, bp::object, bp::object, bp::object, bp::list>(
+          bp::args("self", "model", "data", "B", "drift", "contacts")))
+      .add_property("rows", &Kernel::rows)
+      .add_property("failed", &Kernel::failed)
+      .def("set_rows", &Kernel::set_rows, bp::args("self", "rows"))
+      .def("fill_B", &Kernel::fill_B, bp::args("self"))
+      .def("fill_drift", &Kernel::fill_drift, bp::args("self"))
+      .def("positions", &Kernel::positions, bp::args("self", "q", "with_M"))
+      .def("rhs", &Kernel::rhs, bp::args("self", "q", "v", "tau", "reuse", "gamma"))
+      .def("project", &Kernel::project, bp::args("self", "q", "v", "reuse"))
+      .def("lam", &Kernel::lam, bp::args("self"))
+      .def("measure", &Kernel::measure, bp::args("self", "v"))
+      .def("conditioning", &Kernel::conditioning, bp::args("self"))
+      .def("heights", &Kernel::heights, bp::args("self"));
+}

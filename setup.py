@@ -1,0 +1,56 @@
+"""Build of the optional compiled kernel ``pin_nh._kernel`` (everything else is in pyproject.toml).
+
+The kernel is compiled against the headers and libraries that the ``pin`` wheel ships under its
+cmeel prefix (Pinocchio, eigenpy, Boost.Python; Eigen from ``cmeel-eigen``), all build
+requirements. It is optional: without a C++ compiler the install still succeeds and pin_nh runs
+its Python path (``pin_nh.kernel.status()`` says why).
+"""
+import importlib.util
+import sys
+from pathlib import Path
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+
+def cmeel_prefix() -> Path:
+    spec = importlib.util.find_spec("pinocchio")
+    if spec is None or spec.origin is None:
+        raise RuntimeError("the 'pin' wheel (Pinocchio) is needed to build pin_nh._kernel")
+    # <prefix>/lib/pythonX.Y/site-packages/pinocchio/__init__.py
+    return Path(spec.origin).resolve().parents[4]
+
+
+class BuildKernel(build_ext):
+    """Fill in the cmeel prefix's paths at build time (they live in the build environment)."""
+
+    def build_extensions(self):
+        import numpy
+
+        prefix = cmeel_prefix()
+        for ext in self.extensions:
+            ext.include_dirs += [str(prefix / "include"), str(prefix / "include" / "eigen3"), numpy.get_include()]
+            ext.library_dirs += [str(prefix / "lib")]
+            # found at run time from the pin wheel's copies, which `import pinocchio` loads first
+            ext.runtime_library_dirs += ["$ORIGIN/../cmeel.prefix/lib"]
+        super().build_extensions()
+
+
+kernel = Extension(
+    "pin_nh._kernel",
+    sources=["pin_nh/_kernel.cpp"],
+    language="c++",
+    define_macros=[
+        # the compile definitions of Pinocchio's CMake targets (pinocchio_headers, pinocchio_default)
+        ("BOOST_MPL_LIMIT_LIST_SIZE", "30"),
+        ("BOOST_MPL_LIMIT_VECTOR_SIZE", "30"),
+        ("BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", None),
+        ("BOOST_FUSION_INVOKE_MAX_ARITY", "12"),
+        ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", None),
+    ],
+    libraries=["pinocchio_default", f"boost_python{sys.version_info.major}{sys.version_info.minor}", "eigenpy"],
+    extra_compile_args=["-std=c++17", "-O2", "-Wno-deprecated-declarations"],
+    optional=True,
+)
+
+setup(ext_modules=[kernel], cmdclass={"build_ext": BuildKernel})
