@@ -36,6 +36,9 @@ def _parser():
     r.add_argument("--energy", action="store_true", default=None,
                    help="energy rescaling to H0 + W after the velocity correction (Eq. 17b)")
     r.add_argument("--save-every", type=int, help="keep every K-th step")
+    r.add_argument("--kernel", choices=("auto", "compiled", "python"), default="auto",
+                   help="per-step hot path: the compiled kernel when it covers the contacts (auto, default), "
+                        "required (compiled), or the Python reference (python)")
     r.add_argument("--out", default="out", help="output folder (default ./out)")
     r.add_argument("--plot", action="store_true", help="also write residual/energy/path PNGs")
     r.add_argument("--html", metavar="FILE", help="also write a self-contained HTML playback of the run "
@@ -88,7 +91,7 @@ def cmd_run(args):
     over = dict(integrator=args.integrator, dt=args.dt, T=args.T, rtol=args.rtol, atol=args.atol,
                 stabilizer=args.stabilizer, gamma=args.gamma, metric=args.metric, energy=args.energy,
                 save_every=args.save_every)
-    system = scene.system()
+    system = scene.system(kernel=args.kernel)
     st = dict(scene.settings)
     st.update({k: v for k, v in over.items() if v is not None})
     if args.html:

@@ -88,7 +88,7 @@ class ConstrainedSystem:
         self.tau = np.zeros(self.nv)
         self._zero = np.zeros(self.nv)
         self._at = None              # what ``data`` holds: (q, t, with M) - see _positions
-        self.kernel = make_kernel(self, kernel)
+        self.kernel, self.kernel_note = make_kernel(self, kernel)   # note: 'compiled' or why not
 
     # --- applied forces and energies ---------------------------------------------------
     def applied(self, t, q, v):

@@ -62,15 +62,17 @@ def _spec(constraint):
 
 
 def make_kernel(system, choice="auto"):
-    """A kernel bound to ``system`` (its model, data, B and drift buffers), or None for the
-    Python path. ``choice``: "auto" (the kernel when it applies), "compiled" (an error when it
-    does not), "python"."""
+    """``(kernel, note)``: a kernel bound to ``system`` (its model, data, B and drift buffers) and
+    "compiled", or None and why the Python path is used. ``choice``: "auto" (the kernel when it
+    applies), "compiled" (an error when it does not), "python"."""
     if choice not in CHOICES:
         raise InputError(f"kernel must be one of {', '.join(CHOICES)}, got {choice!r}")
+    if choice == "python":
+        return None, "python path chosen (kernel='python')"
     if choice == "auto" and os.environ.get("PIN_NH_KERNEL", "auto") == "python":
-        choice = "python"
-    if choice == "python" or system.m == 0:
-        return None
+        return None, "python path chosen (PIN_NH_KERNEL=python)"
+    if system.m == 0:
+        return None, "no constraints (one pin.aba per right-hand side)"
     specs = [_spec(c) for c in system.constraints]
     missing = [c.describe() for c, s in zip(system.constraints, specs) if s is None]
     reason = _why if _kernel is None else (
@@ -79,5 +81,5 @@ def make_kernel(system, choice="auto"):
     if reason:
         if choice == "compiled":
             raise InputError(f"kernel='compiled': {reason}")
-        return None
-    return _kernel.Kernel(system.model, system.data, system.B, system.drift, specs)
+        return None, reason
+    return _kernel.Kernel(system.model, system.data, system.B, system.drift, specs), "compiled"

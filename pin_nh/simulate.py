@@ -293,6 +293,7 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
                       + ("; with c != 0 only the one velocity solving B v = -c" if system.rheonomic else "") + ")"]
                      if system.m and rank0 == model.nv else []) + height.warnings(),
         "constraint_rank_changes": system.rank_changes,
+        "kernel": system.kernel_note,
         "integrator": integ.name,
         "integrator_order": integ.order,
         "dt": dt, "T": T, "t0": float(t0), "t_final": float(x.t),

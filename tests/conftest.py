@@ -49,3 +49,19 @@ def coaxial_base_model(track=0.4, r=0.1):
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(params=["compiled", "python"])
+def kernel(request):
+    """Both implementations of the per-step hot path: the compiled kernel and the Python one.
+
+    The kernel is optional in a plain user install (no C++ compiler at install time); CI builds
+    it, so there its absence fails instead of skipping."""
+    import os
+
+    from pin_nh import kernel as compiled
+    if request.param == "compiled" and not compiled.available():
+        if os.environ.get("CI"):
+            pytest.fail(f"CI builds the compiled kernel, but: {compiled.status()}")
+        pytest.skip(compiled.status())
+    return request.param

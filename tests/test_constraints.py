@@ -62,9 +62,9 @@ def _fd_check(system, t, q, v, eps=1e-5):
     return analytic, fd
 
 
-def test_rolling_drift_matches_finite_difference_on_a_tilted_turning_wheel():
+def test_rolling_drift_matches_finite_difference_on_a_tilted_turning_wheel(kernel):
     robot = tilted_wheel_model()
-    system = ConstrainedSystem(robot, [RollingContact(robot, "wheel", 0.3)])
+    system = ConstrainedSystem(robot, [RollingContact(robot, "wheel", 0.3)], kernel=kernel)
     q0 = pin.neutral(robot.model)
     R = pin.rpy.rpyToMatrix(0.35, 0.2, 0.7)                    # lean, pitch, heading
     q0[3:7] = pin.Quaternion(R).coeffs()
@@ -88,14 +88,14 @@ def test_rolling_drift_matches_finite_difference_on_a_tilted_turning_wheel():
     assert np.abs(material - drift).max() > 1e-3
 
 
-def test_skate_drift_matches_finite_difference_with_a_tilted_blade(rng):
+def test_skate_drift_matches_finite_difference_with_a_tilted_blade(rng, kernel):
     robot = tilted_wheel_model()
     blade = robot.model.addFrame(pin.Frame("blade", 1, 0, pin.SE3(pin.rpy.rpyToMatrix(0.2, 0.1, 0.5),
                                                                   np.array([0.2, -0.1, 0.05])), pin.FrameType.OP_FRAME))
     robot.data = robot.model.createData()
-    system = ConstrainedSystem(robot, [SkateContact(robot, "blade", [1.0, 0.3, 0.2])])
+    system = ConstrainedSystem(robot, [SkateContact(robot, "blade", [1.0, 0.3, 0.2])], kernel=kernel)
     for _ in range(5):
-        q = pin.randomConfiguration(robot.model, -np.ones(8), np.ones(8))
+        q = pin.integrate(robot.model, pin.neutral(robot.model), rng.uniform(-1, 1, 7))   # seeded
         v = rng.normal(size=7)
         analytic, fd = _fd_check(system, 0.0, q, v)
         np.testing.assert_allclose(analytic, fd, rtol=1e-7, atol=1e-7)
@@ -108,7 +108,7 @@ def test_rheonomic_skate_drift_includes_the_moving_ground(rng):
     system = ConstrainedSystem(robot, [SkateContact(robot, "runner", [1.0, 0.0, 0.0],
                                                     ground_velocity=lambda t: (0.3 * math.sin(2 * t), 0.5, 0.0))])
     assert system.rheonomic
-    q = pin.randomConfiguration(robot.model, -np.ones(8), np.ones(8))
+    q = pin.integrate(robot.model, pin.neutral(robot.model), rng.uniform(-1, 1, 7))     # seeded
     v = rng.normal(size=7)
     analytic, fd = _fd_check(system, 0.7, q, v)
     np.testing.assert_allclose(analytic, fd, rtol=1e-7, atol=1e-7)
@@ -134,12 +134,12 @@ def test_user_constraint_drift_by_finite_differences_matches_closed_form(rng):
         np.testing.assert_allclose(d3, heading_rotation(phi) @ d2 + Tdot @ (B2 @ v), atol=1e-13)
 
 
-def test_coaxial_wheels_rank_deficient_B():
+def test_coaxial_wheels_rank_deficient_B(kernel):
     robot = coaxial_base_model()
     cons = [RollingContact(robot, "left", 0.1), RollingContact(robot, "right", 0.1)]
     tau = np.zeros(robot.nv)
     tau[3], tau[4] = 0.3, -0.1
-    system = ConstrainedSystem(robot, cons, forces=lambda t, q, v: tau)
+    system = ConstrainedSystem(robot, cons, forces=lambda t, q, v: tau, kernel=kernel)
     q0 = pin.neutral(robot.model)
     v0 = np.array([0.5, 0.0, 0.2, 0.0, 0.0])
     traj = simulate(system, q0, v0, T=2.0, dt=0.005, integrator="rk4", stabilizer="velocity_correction")
@@ -165,9 +165,9 @@ def test_coaxial_wheels_rank_deficient_B():
     np.testing.assert_allclose(B.T @ lam, Bk.T @ system.lam, atol=1e-9)
 
 
-def test_flat_wheel_is_reported_not_nan():
+def test_flat_wheel_is_reported_not_nan(kernel):
     robot = tilted_wheel_model()
-    system = ConstrainedSystem(robot, [RollingContact(robot, "wheel", 0.3)])
+    system = ConstrainedSystem(robot, [RollingContact(robot, "wheel", 0.3)], kernel=kernel)
     q = pin.neutral(robot.model)
     q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(math.pi / 2, 0, 0)).coeffs()   # axle vertical
     with pytest.raises(ConstraintError, match="flat"):
@@ -184,11 +184,11 @@ def test_bad_radius_and_names():
         RollingContact(robot, "x", 1.0)
 
 
-def test_systems_sharing_constraint_objects_do_not_share_their_geometry():
+def test_systems_sharing_constraint_objects_do_not_share_their_geometry(kernel):
     from pin_nh import get_scene
     scene = get_scene("rolling_disk")
-    s1, s2 = scene.system(), scene.system()
-    ref = scene.system()
+    s1, s2 = scene.system(kernel=kernel), scene.system(kernel=kernel)
+    ref = scene.system(kernel=kernel)
     q1, v1 = scene.q0, scene.v0
     q2 = q1.copy()
     q2[3] += 0.4                                         # another lean
@@ -199,10 +199,10 @@ def test_systems_sharing_constraint_objects_do_not_share_their_geometry():
     np.testing.assert_allclose(a1, a_ref, atol=1e-12)
 
 
-def test_projection_on_a_fresh_system_handles_redundant_rows():
+def test_projection_on_a_fresh_system_handles_redundant_rows(kernel):
     from pin_nh import get_scene
     scene = get_scene("diff_drive")
-    system = scene.system()                              # no rhs or row selection yet
+    system = scene.system(kernel=kernel)                              # no rhs or row selection yet
     v = scene.v0 + np.linspace(0.1, 0.7, scene.robot.nv)
     v_new = system.project(0.0, scene.q0, v)
     assert system.rank == 5 and system.m == 6

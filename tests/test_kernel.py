@@ -1,0 +1,114 @@
+"""The compiled kernel against the Python path (the reference), and when each is used."""
+import math
+import os
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from conftest import tilted_wheel_model
+from pin_nh import ConstrainedSystem, RollingContact, SkateContact, VelocityConstraint, get_scene, simulate
+from pin_nh import kernel as compiled
+from pin_nh.errors import ConstraintError, InputError
+from pin_nh.scene import builtin_scenes
+
+# optional in a plain user install (no C++ compiler); CI builds it, so there these tests run and fail
+needs_kernel = pytest.mark.skipif(not compiled.available() and not os.environ.get("CI"),
+                                  reason=f"optional compiled kernel: {compiled.status()}")
+
+
+def states(scene, rng, n=4):
+    """States along a short run of the scene, each with a random velocity added (off the constraints)."""
+    tr = scene.run(T=0.3, dt=0.01, save_every=10, integrator="rk4")
+    for k in np.linspace(0, len(tr) - 1, n).astype(int):
+        yield float(tr.t[k]), tr.q[k].copy(), tr.v[k] + 0.3 * rng.normal(size=tr.v.shape[1])
+
+
+@needs_kernel
+@pytest.mark.parametrize("name", list(builtin_scenes()))
+def test_kernel_matches_the_python_path_on_every_builtin_scene(name, rng):
+    scene = get_scene(name)
+    fast, ref = scene.system(kernel="compiled"), scene.system(kernel="python")
+    assert fast.kernel is not None and ref.kernel is None
+    for gamma in (0.0, 5.0):
+        for t, q, v in states(scene, rng):
+            for s in (fast, ref):
+                s.select_rows(t, q)
+            assert fast.rank == ref.rank and (fast.rows is None) == (ref.rows is None)
+            B1, c1, d1 = (x.copy() for x in fast.evaluate(t, q, v, drift=True))
+            B2, c2, d2 = ref.evaluate(t, q, v, drift=True)
+            scale = 1 + np.abs(d2).max()
+            np.testing.assert_allclose(B1, B2, atol=1e-14)
+            np.testing.assert_allclose(d1, d2, atol=1e-13 * scale)
+            a1, p1 = fast.rhs(t, q, v, gamma)
+            a2, p2 = ref.rhs(t, q, v, gamma)
+            np.testing.assert_allclose(a1, a2, atol=1e-12 * (1 + np.abs(a2).max()))
+            assert p1 == pytest.approx(p2, rel=1e-12, abs=1e-12)
+            np.testing.assert_allclose(fast.lam, ref.lam, atol=1e-11 * (1 + np.abs(ref.lam).max()))
+            w1, w2 = fast.project(t, q, v), ref.project(t, q, v)
+            np.testing.assert_allclose(w1, w2, atol=1e-13 * (1 + np.abs(w2).max()))
+            r1, H1 = fast.measure(t, q, w1)            # kinematics of q with M: the kernel's numbers
+            assert r1 <= 1e-13 * (1 + np.abs(w1).max())
+            assert H1 == pytest.approx(ref.energy(q, w1), rel=1e-13, abs=1e-13)
+            cM1, cG1 = fast.condition_numbers(t, q)
+            cM2, cG2 = ref.condition_numbers(t, q)
+            assert cM1 == pytest.approx(cM2, rel=1e-8) and cG1 == pytest.approx(cG2, rel=1e-8)
+
+
+@needs_kernel
+@pytest.mark.parametrize("name", ["rolling_wheel", "diff_drive", "car"])
+def test_trajectories_agree_to_round_off(name):
+    """Same steps, same Pinocchio algorithms: the two paths differ by round-off only."""
+    scene = get_scene(name)
+    runs = [simulate(scene.system(kernel=k), scene.q0, scene.v0, T=1.0, dt=0.01, integrator="ab3")
+            for k in ("compiled", "python")]
+    for a, b in zip(runs[0].arrays().values(), runs[1].arrays().values()):
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-12)
+    assert runs[0].summary["max_contact_height"] == pytest.approx(runs[1].summary["max_contact_height"], abs=1e-12)
+
+
+@needs_kernel
+def test_degenerate_contact_gives_the_python_error_message():
+    robot = tilted_wheel_model()
+    system = ConstrainedSystem(robot, [RollingContact(robot, "wheel", 0.3)], kernel="compiled")
+    q = pin.neutral(robot.model)
+    q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(math.pi / 2, 0, 0)).coeffs()   # axle vertical
+    v = np.ones(robot.nv)
+    for call in (lambda: system.evaluate(0.0, q), lambda: system.rhs(0.0, q, v),
+                 lambda: system.project(0.0, q, v)):
+        system._at = None
+        with pytest.raises(ConstraintError, match="rolling\\(wheel\\).*flat"):
+            call()
+
+
+def test_which_systems_use_the_kernel(monkeypatch):
+    scene = get_scene("rolling_wheel")
+    robot = scene.robot
+    literal = VelocityConstraint(robot, lambda q, t: [[1.0, 0.0, 0.0, 0.0]])
+    user = ConstrainedSystem(robot, [literal])
+    assert user.kernel is None and "not user" in user.kernel_note             # user B: Python, and why
+    with pytest.raises(InputError, match="user"):
+        ConstrainedSystem(robot, [literal], kernel="compiled")
+    assert scene.system(kernel="python").kernel is None
+    with pytest.raises(InputError, match="kernel must be one of auto, compiled, python"):
+        scene.system(kernel="fast")
+    monkeypatch.setenv("PIN_NH_KERNEL", "python")
+    assert scene.system().kernel is None
+    assert scene.run(T=0.02).summary["kernel"] == "python path chosen (PIN_NH_KERNEL=python)"
+    monkeypatch.setenv("PIN_NH_KERNEL", "auto")
+    assert (scene.system().kernel is not None) == compiled.available()
+    assert scene.run(T=0.02).summary["kernel"] == compiled.status()
+
+
+def test_moving_ground_skate_stays_on_the_python_path():
+    robot = tilted_wheel_model()
+    robot.model.addFrame(pin.Frame("runner", 1, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    moving = SkateContact(robot, "runner", ground_velocity=lambda t: (0.1, 0.0, 0.0))
+    assert ConstrainedSystem(robot, [moving]).kernel is None
+    with pytest.raises(InputError, match="skate\\(runner\\)"):
+        ConstrainedSystem(robot, [moving], kernel="compiled")
+
+
+def test_status_says_compiled_or_why_not():
+    s = compiled.status()
+    assert s == "compiled" if compiled.available() else ("reinstall" in s)
