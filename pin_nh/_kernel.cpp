@@ -231,16 +231,16 @@ class Kernel {
     return bp::make_tuple((B * v).norm(), T + pin::computePotentialEnergy(model_, data_));
   }
 
-  // Eq. 14/16 in the mass metric on the kept rows (c = 0): (ṽ, ‖B ṽ‖ over all rows), or None when
-  // a contact is degenerate. reuse: data already holds M, the Jacobians and B of q.
+  // Eq. 14/16 in the mass metric on the kept rows (c = 0): (ṽ, ‖B ṽ‖ over all rows, ‖ṽ - v‖), or
+  // None when a contact is degenerate. reuse: data already holds M, the Jacobians and B of q.
   bp::object project(const VectorIn& q, const VectorIn& v, bool reuse) {
     if (!reuse && !positions(q, true)) return bp::object();
-    if (kept_.empty()) return bp::make_tuple(Vector(v), 0.0);
+    if (kept_.empty()) return bp::make_tuple(Vector(v), 0.0, 0.0);
     gather();
     pin::impulseDynamics(model_, data_, v, Bk_, 0.0, 0.0);
     Eigen::Map<RowMatrix> B(B_.data(), m_, model_.nv);
     const double full = (B * data_.dq_after).norm();
-    return bp::make_tuple(Vector(data_.dq_after), full);
+    return bp::make_tuple(Vector(data_.dq_after), full, (data_.dq_after - v).norm());
   }
 
  private:

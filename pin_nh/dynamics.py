@@ -88,6 +88,7 @@ class ConstrainedSystem:
         self.tau = np.zeros(self.nv)
         self._zero = np.zeros(self.nv)
         self._at = None              # what ``data`` holds: (q, t, with M) - see _positions
+        self.correction_norm = None  # ‖ṽ - v‖ of the last projection, if the kernel computed it
         self.kernel, self.kernel_note = make_kernel(self, kernel)   # note: 'compiled' or why not
 
     # --- applied forces and energies ---------------------------------------------------
@@ -252,12 +253,12 @@ class ConstrainedSystem:
         Baumgarte, Eq. 3). Returns ``(a, power)`` with power = (τ - Bᵀλ)·v, the rate of the
         work W that enters the energy target H0 + W.
         """
-        model, data = self.model, self.data
-        tau = self.applied(t, q, v)
-        if self.m == 0:
-            return pin.aba(model, data, q, v, tau), float(tau @ v)
+        tau = self._zero if self.forces is None else self.forces(t, q, v)
         if self.kernel is not None:
             return self._rhs_kernel(t, q, v, tau, gamma)
+        model, data = self.model, self.data
+        if self.m == 0:
+            return pin.aba(model, data, q, v, tau), float(tau @ v)
         if self._cached(q, t, True):
             pin.nonLinearEffects(model, data, q, v)          # M, J and B are those of q already
             pin.forwardKinematics(model, data, q, v, self._zero)
@@ -291,8 +292,8 @@ class ConstrainedSystem:
 
     def _rhs_kernel(self, t, q, v, tau, gamma):
         """:meth:`rhs` in one kernel call (same steps: kinematics, B, drift, KKT on the kept rows)."""
-        kernel = self.kernel
-        reuse = self._cached(q, t, True)
+        kernel, at = self.kernel, self._at
+        reuse = at is not None and at[0] is q and at[1] == t and at[2]
         self._at = None
         out = kernel.rhs(q, v, tau, reuse, gamma)
         if out is None:
@@ -342,6 +343,7 @@ class ConstrainedSystem:
         """
         if metric not in ("mass", "euclidean"):
             raise InputError(f"metric must be 'mass' or 'euclidean', got {metric!r}")
+        self.correction_norm = None          # ‖ṽ - v‖ when the kernel computed it
         if self.m == 0:
             return v.copy()
         if self.rank_checks == 0:
@@ -386,13 +388,14 @@ class ConstrainedSystem:
         """:meth:`project` (mass metric, c = 0) in one kernel call: Pinocchio's impulseDynamics on
         the kept rows, with the same check that dropped rows follow."""
         for attempt in range(2):
-            reuse = self._cached(q, t, True)
+            at = self._at
+            reuse = at is not None and at[0] is q and at[1] == t and at[2]
             self._at = None
             out = self.kernel.project(q, v, reuse)
             if out is None:
                 self._kernel_failed(q, t)
             self._at = (q, t, True)
-            v_new, full = out
+            v_new, full, self.correction_norm = out
             if self.rows is None or attempt == 1:
                 break
             scale = 1.0 + self._Bmax * (math.sqrt(v @ v) + math.sqrt(v_new @ v_new))

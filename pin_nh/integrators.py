@@ -67,6 +67,8 @@ class Space:
 
     def advance(self, q, dq):
         out = pin.integrate(self.model, q, dq)
+        if not self.planar:
+            return out
         for iq, iv in self.planar:
             x, y, c, s = q[iq:iq + 4].tolist()
             vx, vy, phi = dq[iv:iv + 3].tolist()
@@ -245,8 +247,7 @@ class AB3(Integrator):
         a, p = s.fun(x.t, x.q, x.v)
         s.nfev += 1
         k = s.nstep % 3
-        F, P = e["F"], e["P"]
-        n = x.v.size
+        F, P, n = e["F"], e["P"], x.v.size
         row = F[k]
         row[:n] = x.v
         row[n:] = a
@@ -263,8 +264,7 @@ class AB3(Integrator):
             x.v = x.v + h * (b @ Ka)
             x.w = x.w + h * float(b @ Kp)
         else:
-            w = e["W"][k]
-            space = s.space
+            w, space = e["W"][k], s.space
             inc = w @ F                      # [Σ w_j v_j, Σ w_j a_j]
             if space.vector_space:
                 dq = inc[:n]
@@ -274,9 +274,10 @@ class AB3(Integrator):
                 for j in ((k - 1) % 3, (k - 2) % 3):
                     dq = dq + w[j] * space.chart_velocity(x.q, Q[j], F[j, :n])
             x.q = space.advance(x.q, dq)
-            x.v = x.v + inc[n:]
+            x.v = inc[n:]
+            x.v += row[:n]
             w0, w1, w2 = e["Wp"][k]
-            x.w = x.w + (w0 * P[0] + w1 * P[1] + w2 * P[2])
+            x.w += w0 * P[0] + w1 * P[1] + w2 * P[2]
         s.advance_time()
 
 

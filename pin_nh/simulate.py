@@ -235,16 +235,18 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
                    unit="step", leave=False, disable=None)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     k = 0
+    fixed, step = integ.fixed_step, stab.step
+    short_last = nsteps - 1 if fixed and abs(h_last - dt) > 1e-12 * dt else -1   # index of a shorter last step
+    t_stop = t_end - 1e-12 * max(1.0, abs(t_end))
     try:
-        while status == "ok" and ((k < nsteps) if integ.fixed_step
-                                  else (x.t < t_end - 1e-12 * max(1.0, abs(t_end)))):
-            if integ.fixed_step and k == nsteps - 1 and abs(h_last - dt) > 1e-12 * dt:
-                stab.step(s, (h_last, t_end))
+        while status == "ok" and ((k < nsteps) if fixed else (x.t < t_stop)):
+            if k == short_last:
+                step(s, (h_last, t_end))
             else:
-                stab.step(s)
+                step(s)
             x = s.state
             k += 1
-            last = (k == nsteps) if integ.fixed_step else (x.t >= t_end - 1e-12 * max(1.0, abs(t_end)))
+            last = (k == nsteps) if fixed else (x.t >= t_stop)
             # W is integrated from τ·v and λ·(B v) at every step's start, so a NaN or Inf in q or v
             # reaches it within two steps (0·NaN is NaN); one float test per step, the whole state
             # is tested at every saved one
@@ -253,7 +255,7 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
                 break
             if k % save_every == 0 or last:
                 res, H = system.measure(x.t, x.q, x.v)
-                if not math.isfinite(res + H + x.v @ x.v + x.q @ x.q):
+                if not math.isfinite(res + H):          # NaN anywhere in q or v reaches both
                     status, message = "diverged", f"non-finite state, residual or energy at t = {x.t:.6g} (step {k})"
                     break
                 rec.add(x, res, H)

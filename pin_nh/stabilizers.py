@@ -122,10 +122,13 @@ class VelocityCorrection(NoStabilization):
 
     def _correct(self, s):
         x = s.state
-        v = self.system.project(x.t, x.q, x.v, self.metric)
+        system = self.system
+        v = system.project(x.t, x.q, x.v, self.metric)
         self.corrections += 1
-        dv = v - x.v
-        n = dv @ dv
+        n = system.correction_norm
+        if n is None:
+            dv = v - x.v
+            n = math.sqrt(dv @ dv)
         if n > self.max_correction:
             self.max_correction = n
         return v
@@ -135,7 +138,7 @@ class VelocityCorrection(NoStabilization):
         self.integrator.set_velocity(s, self._correct(s))
 
     def counters(self):
-        return {"corrections": self.corrections, "max_velocity_correction": math.sqrt(self.max_correction),
+        return {"corrections": self.corrections, "max_velocity_correction": self.max_correction,
                 "initial_correction": self.initial_correction}
 
 
