@@ -7,7 +7,9 @@ step and stabilizer):
   (nv = 5);
 * full: all 51 velocities simulated, the same 46 joints held still by a velocity constraint
   whose rows select their velocities (v_j = 0, constant B, zero drift), next to the same two
-  rolling wheels.
+  rolling wheels. A user constraint keeps this one on the Python path; the reduced model is
+  timed on both paths (``reduced`` with the compiled kernel, ``reduced-py`` without), so the
+  like-for-like ratio (reduced-py / full) and what the kernel adds are both printed.
 
 Printed: nv, constraint rows and rank of each, the median wall time per step over a few
 repeats (the whole ``simulate`` loop: right-hand sides, Eq. 16 projection, saving) and its
@@ -138,12 +140,15 @@ def main(argv=None):
     load_full = time.perf_counter() - t0
     st = scene.settings
 
-    times = {"reduced": [], "full": []}
+    times = {"reduced": [], "reduced-py": [], "full": []}
     trajs = {}
-    for _ in range(args.repeats):      # interleaved, so that machine load hits both alike
+    for _ in range(args.repeats):      # interleaved, so that machine load hits all alike
         trajs["reduced"], dt_r = timed(scene.system(), scene.q0, scene.v0, st, args.T, args.save_every)
+        trajs["reduced-py"], dt_p = timed(scene.system(kernel="python"), scene.q0, scene.v0, st, args.T,
+                                          args.save_every)
         trajs["full"], dt_f = timed(full_system(scene)[0], q0f, v0f, st, args.T, args.save_every)
         times["reduced"].append(dt_r)
+        times["reduced-py"].append(dt_p)
         times["full"].append(dt_f)
 
     med = {k: statistics.median(v) for k, v in times.items()}
@@ -152,18 +157,20 @@ def main(argv=None):
     d_base = np.abs(base_r - base_f).max(axis=0)
     d_wheels = np.abs(wheels_r - wheels_f).max()
     lock_v = np.concatenate([trajs["full"].v[:, full.robot.v_slice(n)] for n in scene.robot.lock_joints], axis=1)
-    s_r, s_f = trajs["reduced"].summary, trajs["full"].summary
+    s_r, s_p, s_f = trajs["reduced"].summary, trajs["reduced-py"].summary, trajs["full"].summary
 
     print(f"TIAGo, scene tiago_base: {st['integrator']} dt={st['dt']:g} T={args.T:g} {st['stabilizer']} "
           f"(metric {st['metric']}), save_every={args.save_every}, {args.repeats} repeats (interleaved), "
           f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}")
-    print(f"{'model':8s} {'nv':>3s} {'rows':>4s} {'rank':>4s} {'load [s]':>9s} {'median us/step':>15s} "
-          f"{'min':>8s} {'max':>8s} {'max residual':>13s}")
-    for k, s, load in (("reduced", s_r, load_reduced), ("full", s_f, load_full)):
+    print(f"{'model':10s} {'nv':>3s} {'rows':>4s} {'rank':>4s} {'load [s]':>9s} {'median us/step':>15s} "
+          f"{'min':>8s} {'max':>8s} {'max residual':>13s}  path")
+    for k, s, load in (("reduced", s_r, load_reduced), ("reduced-py", s_p, load_reduced), ("full", s_f, load_full)):
         ts = times[k]
-        print(f"{k:8s} {s['nv']:3d} {s['constraint_rows']:4d} {s['constraint_rank']:4d} {load:9.3f} "
-              f"{1e6 * med[k]:15.1f} {1e6 * min(ts):8.1f} {1e6 * max(ts):8.1f} {s['max_constraint_residual']:13.2e}")
-    print(f"speed-up reduced vs full (median per step): {med['full'] / med['reduced']:.2f}x  (target >= 5x)")
+        print(f"{k:10s} {s['nv']:3d} {s['constraint_rows']:4d} {s['constraint_rank']:4d} {load:9.3f} "
+              f"{1e6 * med[k]:15.1f} {1e6 * min(ts):8.1f} {1e6 * max(ts):8.1f} {s['max_constraint_residual']:13.2e}"
+              f"  {s['kernel']}")
+    print(f"speed-up reduced vs full (median per step): {med['full'] / med['reduced-py']:.2f}x on the same (Python) "
+          f"path, {med['full'] / med['reduced']:.2f}x with the compiled kernel on the reduced model  (target >= 5x)")
     print(f"base path difference over {len(trajs['reduced'])} saved states: |dx| {d_base[0]:.2e}  |dy| {d_base[1]:.2e}  "
           f"|dyaw| {d_base[2]:.2e}  (target <= 1e-9); wheel angles {d_wheels:.2e}")
     print(f"full model: largest locked-joint velocity {np.abs(lock_v).max():.2e}; "
