@@ -24,6 +24,14 @@ def rolling_wheel_consistent_velocity(phi0=-1.0, xdot0=0.0, ydot0=0.0, thetadot0
     return np.array([math.cos(phi0) * thetadot, math.sin(phi0) * thetadot, phidot0, thetadot])
 
 
+def rolling_wheel_velocity(t, phi0=-1.0, phidot0=0.0, thetadot0=-0.5):
+    """Velocities of :func:`rolling_wheel` in closed form (no quadrature), shape (N, 4)."""
+    t = np.asarray(t, dtype=float)
+    thetadot = thetadot0 + np.sin(t)
+    phi = phi0 + phidot0 * t + t - np.sin(t)
+    return np.stack([np.cos(phi) * thetadot, np.sin(phi) * thetadot, phidot0 + 1.0 - np.cos(t), thetadot], axis=-1)
+
+
 def rolling_wheel(t, x0=0.0, y0=0.0, phi0=-1.0, theta0=0.0, phidot0=0.0, thetadot0=-0.5):
     """Exact motion of the paper's wheel with u1 = 2 cos t, u2 = sin t (from a consistent state).
 
@@ -34,9 +42,7 @@ def rolling_wheel(t, x0=0.0, y0=0.0, phi0=-1.0, theta0=0.0, phidot0=0.0, thetado
     """
     t = np.asarray(t, dtype=float)
     theta = theta0 + thetadot0 * t + 1.0 - np.cos(t)
-    thetadot = thetadot0 + np.sin(t)
     phi = phi0 + phidot0 * t + t - np.sin(t)
-    phidot = phidot0 + 1.0 - np.cos(t)
 
     def xd(s):
         return math.cos(phi0 + phidot0 * s + s - math.sin(s)) * (thetadot0 + math.sin(s))
@@ -54,8 +60,7 @@ def rolling_wheel(t, x0=0.0, y0=0.0, phi0=-1.0, theta0=0.0, phidot0=0.0, thetado
         ty += scipy.integrate.quad(yd, prev, ti, epsabs=1e-15, epsrel=1e-13, limit=200)[0]
         x[i], y[i], prev = tx, ty, ti
     q = np.stack([x, y, phi, theta], axis=-1)
-    v = np.stack([np.cos(phi) * thetadot, np.sin(phi) * thetadot, phidot, thetadot], axis=-1)
-    return q, v
+    return q, rolling_wheel_velocity(t, phi0, phidot0, thetadot0)
 
 
 # --- Chaplygin sleigh ----------------------------------------------------------------------

@@ -99,6 +99,30 @@ def test_energy_rescaling_holds_h0_plus_work_and_keeps_the_order(scene, integrat
     assert abs(observed_order(HS, errors) - order) <= 0.3
 
 
+def _energy_demo():
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "demos" / "energy_rescaling.py"
+    spec = importlib.util.spec_from_file_location("energy_rescaling_demo", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("integrator", ["ab3", "rk4"])
+def test_why_rescaling_to_h0_plus_w_does_not_help_the_driven_wheel(integrator):
+    """The claims of demos/energy_rescaling.md, against the closed form: rescaled to H0 + W the
+    error grows, because the integrated W carries the accumulated velocity error (10x the error
+    of H in the plain run, almost none of it from the quadrature); with the exact W as target
+    rescaling reduces the error."""
+    demo = _energy_demo()
+    r = demo.driven(integrator, 0.01)
+    assert r["H0 + W"][0] > 5 * r["plain"][0]
+    assert r["dW"] > 5 * r["dH"]
+    assert r["dW_quadrature"] < 0.05 * r["dW"]
+    assert r["exact W"][0] < r["plain"][0] and r["exact W"][1] < r["plain"][1]
+
+
 def test_energy_rescaling_on_the_free_wheel_is_no_worse(scene):
     """Conservative case (no torques, H = H0): Eq. 17b as the paper states it."""
     system = ConstrainedSystem(scene.robot, scene.constraints)
