@@ -49,7 +49,8 @@ kernel = Extension(
         ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", None),
     ],
     libraries=["pinocchio_default", f"boost_python{sys.version_info.major}{sys.version_info.minor}", "eigenpy"],
-    extra_compile_args=["-std=c++17", "-O2", "-Wno-deprecated-declarations"],
+    extra_compile_args=["-std=c++17", "-O2", "-g0", "-Wno-deprecated-declarations"],
+    extra_link_args=["-s"],            # no debug symbols: 0.2 MB instead of 27
     optional=True,
 )
 

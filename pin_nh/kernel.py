@@ -16,6 +16,7 @@ its absence an error.
 """
 from __future__ import annotations
 
+import importlib.util
 import os
 
 import eigenpy
@@ -25,12 +26,17 @@ from .errors import InputError
 
 CHOICES = ("auto", "compiled", "python")
 
-try:
-    from . import _kernel
-except ImportError as exc:          # not built (no C++ compiler at install time) or unloadable
+if importlib.util.find_spec(f"{__package__}._kernel") is None:
     _kernel = None
-    _why = f"pin_nh._kernel is not built or cannot be loaded ({exc}); reinstall pin_nh with a C++ compiler"
+    _why = ("pin_nh._kernel is not built (there was no C++ compiler when pin_nh was installed); "
+            "install one (Debian: apt-get install g++) and reinstall pin_nh to build it")
 else:
+    try:
+        from . import _kernel
+    except ImportError as exc:
+        _kernel = None
+        _why = f"pin_nh._kernel cannot be loaded ({exc}); reinstall pin_nh to rebuild it"
+if _kernel is not None:
     if (_kernel.pinocchio_version, _kernel.eigenpy_version) != (pin.__version__, eigenpy.__version__):
         _why = (f"pin_nh._kernel was built for pinocchio {_kernel.pinocchio_version} / eigenpy "
                 f"{_kernel.eigenpy_version} but {pin.__version__} / {eigenpy.__version__} are loaded; "
