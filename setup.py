@@ -5,6 +5,7 @@ cmeel prefix (Pinocchio, eigenpy, Boost.Python; Eigen from ``cmeel-eigen``), all
 requirements. It is optional: without a C++ compiler the install still succeeds and pin_nh runs
 its Python path (``pin_nh.kernel.status()`` says why).
 """
+import hashlib
 import importlib.util
 import sys
 from pathlib import Path
@@ -25,9 +26,14 @@ class BuildKernel(build_ext):
     """Fill in the cmeel prefix's paths at build time (they live in the build environment)."""
 
     def build_extensions(self):
-        import numpy
+        try:
+            import numpy
 
-        prefix = cmeel_prefix()
+            prefix = cmeel_prefix()
+        except (ImportError, RuntimeError) as exc:      # optional: the rest installs without it
+            print(f"warning: pin_nh._kernel not built: {exc}", file=sys.stderr)
+            self.extensions = []
+            return
         for ext in self.extensions:
             ext.include_dirs += [str(prefix / "include"), str(prefix / "include" / "eigen3"), numpy.get_include()]
             ext.library_dirs += [str(prefix / "lib")]
@@ -36,9 +42,14 @@ class BuildKernel(build_ext):
         super().build_extensions()
 
 
+SOURCE = "pin_nh/_kernel.cpp"
+# compiled in and compared at import with the installed source: a kernel left over from an older
+# checkout (an editable install not rebuilt) is not used
+SOURCE_SHA256 = hashlib.sha256(Path(__file__).with_name("pin_nh").joinpath("_kernel.cpp").read_bytes()).hexdigest()
+
 kernel = Extension(
     "pin_nh._kernel",
-    sources=["pin_nh/_kernel.cpp"],
+    sources=[SOURCE],
     language="c++",
     define_macros=[
         # the compile definitions of Pinocchio's CMake targets (pinocchio_headers, pinocchio_default)
@@ -47,6 +58,7 @@ kernel = Extension(
         ("BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", None),
         ("BOOST_FUSION_INVOKE_MAX_ARITY", "12"),
         ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", None),
+        ("PIN_NH_KERNEL_SOURCE_SHA256", f'"{SOURCE_SHA256}"'),
     ],
     libraries=["pinocchio_default", f"boost_python{sys.version_info.major}{sys.version_info.minor}", "eigenpy"],
     extra_compile_args=["-std=c++17", "-O2", "-g0", "-Wno-deprecated-declarations"],

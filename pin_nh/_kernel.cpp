@@ -27,6 +27,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 namespace bp = boost::python;
@@ -226,6 +227,9 @@ class Kernel {
 
   // (‖B v‖, H = ½ vᵀ M v + U) at the configuration data holds with M (after rhs or project).
   bp::tuple measure(const VectorIn& v) {
+    if (v.size() != model_.nv)
+      throw std::invalid_argument("v has " + std::to_string(v.size()) + " entries, expected nv = " +
+                                  std::to_string(model_.nv));
     Eigen::Map<RowMatrix> B(B_.data(), m_, model_.nv);
     const double T = 0.5 * v.dot(data_.M * v);
     return bp::make_tuple((B * v).norm(), T + pin::computePotentialEnergy(model_, data_));
@@ -356,6 +360,7 @@ BOOST_PYTHON_MODULE(_kernel) {
   bp::import("pinocchio");  // its converters for Model, Data and Eigen arrays
   bp::scope().attr("pinocchio_version") = PINOCCHIO_VERSION;
   bp::scope().attr("eigenpy_version") = EIGENPY_VERSION;
+  bp::scope().attr("source_sha256") = PIN_NH_KERNEL_SOURCE_SHA256;  // of this file, set by setup.py
   bp::class_<Kernel, boost::noncopyable>(
       "Kernel", "Fused rhs / projection of a ConstrainedSystem with rolling and skate contacts.",
       bp::init<bp::object, bp::object, bp::object, bp::object, bp::list>(

@@ -114,11 +114,14 @@ class ConstrainedSystem:
     # (q_{n+1}, ṽ) - what every step of a fixed-step method does - then computes the joint
     # Jacobians, M and B once. Callers never modify a q array in place after passing it.
     def _fill_B(self, q, t):
-        if self.kernel is not None and self.kernel.fill_B():
-            return
         model, data = self.model, self.data
-        for con, B, c, _ in self._views:     # (after a kernel failure: raises the contact's error)
+        kernel = self.kernel
+        if kernel is not None and kernel.fill_B():
+            return
+        for con, B, c, _ in self._views:     # after a kernel failure: raises the contact's own error
             con.fill_B(model, data, q, t, B, c)
+        if kernel is not None:               # not reached unless at the threshold's last bit
+            raise ConstraintError(f"{self.constraints[kernel.failed].describe()}: degenerate contact geometry")
 
     def _fill_drift(self, q, v, t):
         if self.kernel is not None:
@@ -215,6 +218,8 @@ class ConstrainedSystem:
         self._since_check = 0
         if self.m == 0:
             return
+        if not np.isfinite(self.B).all():
+            raise FloatingPointError("the constraint matrix B(q) has non-finite entries (the state diverged)")
         _, R, piv = scipy.linalg.qr(self.B.T, mode="economic", pivoting=True)
         diag = np.abs(np.diag(R))
         scale = diag[0] if diag.size else 0.0
@@ -286,9 +291,8 @@ class ConstrainedSystem:
         return a, float(tau @ v + lam @ (B @ v))      # forwardDynamics returns a new array
 
     def _kernel_failed(self, q, t):
-        """A kernel call found a degenerate contact: the Python fill raises its own message."""
+        """A kernel call found a degenerate contact: raise that contact's own error."""
         self._fill_B(q, t)
-        raise ConstraintError(f"{self.constraints[self.kernel.failed].describe()}: degenerate contact geometry")
 
     def _rhs_kernel(self, t, q, v, tau, gamma):
         """:meth:`rhs` in one kernel call (same steps: kinematics, B, drift, KKT on the kept rows)."""

@@ -10,14 +10,16 @@ reference and the tests compare both.
 
 A system uses it when every constraint is a :class:`~pin_nh.constraints.RollingContact` or a
 :class:`~pin_nh.constraints.SkateContact` on fixed ground, and the kernel was built against the
-Pinocchio and eigenpy versions that are loaded. ``PIN_NH_KERNEL=python`` in the environment (or
+Pinocchio and eigenpy versions that are loaded, from the ``_kernel.cpp`` installed beside this file. ``PIN_NH_KERNEL=python`` in the environment (or
 ``ConstrainedSystem(..., kernel="python")``) forces the Python path; ``kernel="compiled"`` makes
 its absence an error.
 """
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import os
+from pathlib import Path
 
 import eigenpy
 import pinocchio as pin
@@ -28,22 +30,31 @@ CHOICES = ("auto", "compiled", "python")
 
 if importlib.util.find_spec(f"{__package__}._kernel") is None:
     _kernel = None
-    _why = ("pin_nh._kernel is not built (there was no C++ compiler when pin_nh was installed); "
-            "install one (Debian: apt-get install g++) and reinstall pin_nh to build it")
+    _why = ("pin_nh._kernel is not built (no C++ compiler when pin_nh was installed, or its build failed: "
+            "`pip install -v` shows why); install g++ (Debian: apt-get install g++) and reinstall pin_nh")
 else:
     try:
         from . import _kernel
     except ImportError as exc:
         _kernel = None
         _why = f"pin_nh._kernel cannot be loaded ({exc}); reinstall pin_nh to rebuild it"
-if _kernel is not None:
-    if (_kernel.pinocchio_version, _kernel.eigenpy_version) != (pin.__version__, eigenpy.__version__):
-        _why = (f"pin_nh._kernel was built for pinocchio {_kernel.pinocchio_version} / eigenpy "
-                f"{_kernel.eigenpy_version} but {pin.__version__} / {eigenpy.__version__} are loaded; "
+def mismatch(module, source: Path) -> str:
+    """Why a built kernel ``module`` must not be used ('' if it may): built from another
+    ``_kernel.cpp`` than ``source`` (an editable install not rebuilt after an update), or for
+    other Pinocchio / eigenpy versions than the loaded ones."""
+    if source.is_file() and hashlib.sha256(source.read_bytes()).hexdigest() != getattr(module, "source_sha256", None):
+        return "pin_nh._kernel was built from another version of _kernel.cpp; reinstall pin_nh to rebuild it"
+    if (module.pinocchio_version, module.eigenpy_version) != (pin.__version__, eigenpy.__version__):
+        return (f"pin_nh._kernel was built for pinocchio {module.pinocchio_version} / eigenpy "
+                f"{module.eigenpy_version} but {pin.__version__} / {eigenpy.__version__} are loaded; "
                 "reinstall pin_nh to rebuild it")
+    return ""
+
+
+if _kernel is not None:
+    _why = mismatch(_kernel, Path(__file__).with_name("_kernel.cpp"))
+    if _why:
         _kernel = None
-    else:
-        _why = ""
 
 
 def available() -> bool:

@@ -233,6 +233,8 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
         from tqdm import tqdm
         bar = tqdm(total=nsteps if integ.fixed_step else None, delay=1.5, file=sys.stderr,
                    unit="step", leave=False, disable=None)
+    # a diverging state overflows in numpy before the checks below stop the run with its diagnostic
+    numpy_errors = np.seterr(over="ignore", invalid="ignore")
     wall0, cpu0 = time.perf_counter(), time.process_time()
     k = 0
     fixed, step = integ.fixed_step, stab.step
@@ -247,11 +249,10 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
             x = s.state
             k += 1
             last = (k == nsteps) if fixed else (x.t >= t_stop)
-            # W is integrated from τ·v and λ·(B v) at every step's start, so a NaN or Inf in q or v
-            # reaches it within two steps (0·NaN is NaN); one float test per step, the whole state
-            # is tested at every saved one
-            if not math.isfinite(x.w):
-                status, message = "diverged", f"non-finite state at t = {x.t:.6g} (step {k})"
+            # one dot product per step: a NaN, Inf or overflow in v (from which a bad q comes) or W
+            # stops the run before the next step evaluates anything there; saved states test q too
+            if not math.isfinite(x.w + x.v @ x.v):
+                status, message = "diverged", f"non-finite state (or |v|² overflowing) at t = {x.t:.6g} (step {k})"
                 break
             if k % save_every == 0 or last:
                 res, H = system.measure(x.t, x.q, x.v)
@@ -276,8 +277,11 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
                 bar.update(256)
     except KeyboardInterrupt:
         status, message = "interrupted", f"interrupted at t = {x.t:.6g} (step {k})"
-    except (FloatingPointError, ConstraintError, np.linalg.LinAlgError, InputError) as exc:
+    except (FloatingPointError, ConstraintError, np.linalg.LinAlgError, ValueError) as exc:
+        # ValueError: also numpy/scipy/math refusing non-finite numbers inside one step (an RK stage)
         status, message = "diverged", f"stopped at t = {x.t:.6g} (step {k}): {exc}"
+    finally:
+        np.seterr(**numpy_errors)
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     if bar is not None:
         bar.close()

@@ -448,3 +448,17 @@ def test_written_files_get_the_usual_mode_not_mkstemps(tmp_path):
     os.umask(umask)
     for p in files.values():
         assert (p.stat().st_mode & 0o777) == (0o666 & ~umask)
+
+
+@pytest.mark.parametrize("name,stabilizer,dt,save_every", [("diff_drive", "velocity_correction", 0.2, 100),
+                                                           ("tiago_base", "velocity_correction", 0.5, 200),
+                                                           ("tiago_base", "none", 0.5, 200)])
+def test_a_run_blowing_up_between_saved_states_stops_as_diverged(name, stabilizer, dt, save_every, kernel):
+    """RK4 far beyond its stability limit: v overflows between saved states; the run stops with a
+    diagnostic (not an exception from the next step's kinematics or row selection) and keeps
+    what it saved."""
+    scene = get_scene(name)
+    traj = simulate(scene.system(kernel=kernel), scene.q0, scene.v0, T=400 * dt, dt=dt, integrator="rk4",
+                    stabilizer=stabilizer, save_every=save_every)
+    assert traj.status == "diverged" and traj.message
+    assert finite(traj) and traj.t[-1] < 400 * dt

@@ -112,3 +112,29 @@ def test_moving_ground_skate_stays_on_the_python_path():
 def test_status_says_compiled_or_why_not():
     s = compiled.status()
     assert s == "compiled" if compiled.available() else ("reinstall" in s)
+
+
+@needs_kernel
+def test_a_kernel_built_from_other_sources_or_versions_is_not_used(tmp_path):
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    import eigenpy
+    built = compiled._kernel
+    source = Path(compiled.__file__).with_name("_kernel.cpp")
+    assert compiled.mismatch(built, source) == ""
+    edited = tmp_path / "_kernel.cpp"
+    edited.write_bytes(source.read_bytes() + b"// changed\n")
+    assert "another version of _kernel.cpp" in compiled.mismatch(built, edited)
+    old = SimpleNamespace(source_sha256=built.source_sha256, pinocchio_version="3.9.0",
+                          eigenpy_version=eigenpy.__version__)
+    assert "built for pinocchio 3.9.0" in compiled.mismatch(old, source)
+
+
+@needs_kernel
+def test_kernel_measure_checks_the_velocity_size():
+    scene = get_scene("car")
+    system = scene.system(kernel="compiled")
+    v = system.project(0.0, scene.q0, scene.v0)
+    with pytest.raises(ValueError, match="expected nv"):
+        system.measure(0.0, scene.q0, v[:3])
