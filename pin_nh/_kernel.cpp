@@ -172,8 +172,9 @@ class Kernel {
     return fill_B();
   }
 
-  // Eq. 1-2 (and Eq. 3 with gamma > 0) at (q, v) for the applied forces tau: (a, power, λ_pin), or
-  // None when a contact is degenerate. reuse: data already holds M, the Jacobians and B of q.
+  // Eq. 1-2 (and Eq. 3 with gamma > 0) at (q, v) for the applied forces tau: (a, power), power NaN
+  // when a is not finite, or None when a contact is degenerate. reuse: data already holds M, the
+  // Jacobians and B of q.
   bp::object rhs(const VectorIn& q, const VectorIn& v, const VectorIn& tau, bool reuse, double gamma) {
     if (reuse) {
       pin::nonLinearEffects(model_, data_, q, v);
@@ -192,7 +193,10 @@ class Kernel {
     gather();
     if (gamma != 0.0) dk_.noalias() += gamma * (Bk_ * v);
     pin::forwardDynamics(model_, data_, tau, Bk_, dk_, 0.0);
-    const double power = tau.dot(v) + data_.lambda_c.dot(Bk_ * v);
+    // a non-finite acceleration (singular KKT system: the kept rows stopped being independent)
+    // is reported through a NaN power, which the caller tests with one float comparison
+    const double power = data_.ddq.allFinite() ? tau.dot(v) + data_.lambda_c.dot(Bk_ * v)
+                                               : std::numeric_limits<double>::quiet_NaN();
     lam_ = data_.lambda_c;
     return bp::make_tuple(Vector(data_.ddq), power);
   }

@@ -311,7 +311,7 @@ class ConstrainedSystem:
                 out = kernel.rhs(q, v, tau, True, gamma)
         self._lam_pin = None                  # in the kernel until asked for
         a, power = out
-        if not math.isfinite(a @ a):
+        if not math.isfinite(power):          # NaN when a is not finite (or v overflows)
             self.select_rows()
             a, power = kernel.rhs(q, v, tau, True, gamma)
         return a, power
@@ -345,6 +345,8 @@ class ConstrainedSystem:
         projection is Pinocchio's ``impulseDynamics`` (perfectly inelastic impact) in C++.
         Returns the corrected velocity (a new array).
         """
+        if self.kernel is not None and metric == "mass" and self.rank_checks:
+            return self._project_kernel(t, q, v)
         if metric not in ("mass", "euclidean"):
             raise InputError(f"metric must be 'mass' or 'euclidean', got {metric!r}")
         self.correction_norm = None          # ‖ṽ - v‖ when the kernel computed it
