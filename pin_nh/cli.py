@@ -129,7 +129,8 @@ def cmd_run(args):
         s = traj.summary
         print(f"{scene.name}: {s['integrator']} dt={s['dt']:g} T={s['T']:g} {s['stabilizer']} "
               f"{json.dumps(s['stabilizer_params'])} -> {traj.status}; {s['steps']} steps, "
-              f"{s['rhs_evaluations']} rhs, {s['wall_time_s']:.3f} s; max residual after start "
+              f"{s['rhs_evaluations']} rhs, {s['wall_time_s']:.3f} s "
+              f"({'compiled kernel' if s['kernel'] == 'compiled' else 'Python path'}); max residual after start "
               f"{s['max_constraint_residual_after_start']:.3e}; wrote {files['trajectory']}")
         if traj.message:
             print(traj.message)
