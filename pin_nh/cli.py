@@ -21,6 +21,8 @@ def _parser():
     p = argparse.ArgumentParser(prog="pin-nh", description="Wheels and wheeled robots with exact "
                                 "nonholonomic constraints on Pinocchio.")
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    p.add_argument("--version", action="version", version=_version(),
+                   help="versions of pin_nh and what it runs on, and whether the compiled kernel is used")
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("scenes", help="list the built-in scenes")
     r = sub.add_parser("run", help="simulate a scene and write trajectory.npz and summary.json")
@@ -54,6 +56,23 @@ def _parser():
 
 
 MAX_PLAYBACK_FRAMES = 1e5      # a page beyond this is too large to open
+
+
+def _version() -> str:
+    """pin_nh's version, Pinocchio's, eigenpy's, numpy's, and the compiled kernel's status."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    import eigenpy
+    import numpy
+    import pinocchio
+
+    from . import kernel
+    try:
+        own = version("pin_nh")
+    except PackageNotFoundError:      # a source tree that is not installed
+        own = "(not installed)"
+    return (f"pin_nh {own}; pinocchio {pinocchio.__version__}, eigenpy {eigenpy.__version__}, "
+            f"numpy {numpy.__version__}; kernel: {kernel.status()}")
 
 
 def _sigterm(signum, frame):

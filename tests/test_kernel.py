@@ -138,3 +138,12 @@ def test_kernel_measure_checks_the_velocity_size():
     v = system.project(0.0, scene.q0, scene.v0)
     with pytest.raises(ValueError, match="expected nv"):
         system.measure(0.0, scene.q0, v[:3])
+
+
+def test_cli_version_names_the_versions_and_the_kernel(capsys):
+    from pin_nh.cli import main
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert f"pinocchio {pin.__version__}" in out and f"kernel: {compiled.status()}" in out
