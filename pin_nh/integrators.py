@@ -265,7 +265,7 @@ class AB3(Integrator):
             x.w = x.w + h * float(b @ Kp)
         else:
             w, space = e["W"][k], s.space
-            inc = w @ F                      # [Σ w_j v_j, Σ w_j a_j]
+            inc = np.dot(w, F)               # [Σ w_j v_j, Σ w_j a_j]
             if space.vector_space:
                 dq = inc[:n]
             else:

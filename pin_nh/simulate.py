@@ -251,7 +251,7 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
             last = (k == nsteps) if fixed else (x.t >= t_stop)
             # one dot product per step: a NaN, Inf or overflow in v (from which a bad q comes) or W
             # stops the run before the next step evaluates anything there; saved states test q too
-            if not math.isfinite(x.w + x.v @ x.v):
+            if not math.isfinite(x.w + x.v.dot(x.v)):
                 status, message = "diverged", f"non-finite state (or |v|² overflowing) at t = {x.t:.6g} (step {k})"
                 break
             if k % save_every == 0 or last:
