@@ -7,8 +7,8 @@ each configuration back to back, and the ratios are taken within a repeat, so a 
 on this shared machine moves both sides; the medians over R repeats are printed):
 
 1. rolling_wheel, AB3 + velocity correction (mass metric, Eq. 14/16): loop cost per step
-   divided by one bare ``pin.aba`` call on the same model (targets: <= 10, issue 2; <= 6,
-   issue 5), saving every step and every 100th, with the compiled kernel and with the Python
+   divided by one bare ``pin.aba`` call on the same model (targets: <= 10; <= 6 for the
+   lean loop), saving every step and every 100th, with the compiled kernel and with the Python
    path (``kernel="python"``), and the kernel's speed-up;
 2. the velocity-correction overhead: AB3 step with it / AB3 step without it (target <= 1.2);
 3. per-step time of AB3 + velocity correction against nv for every built-in scene, and for
@@ -145,7 +145,7 @@ def main(argv=None):
             print(f"  {lab:26s} {what:15s} {us[f'{stab}_{k}']:6.1f} us = {r[f'{stab}_{k}']:5.1f} x aba   "
                   f"{us[f'{stab}_every_100_{k}']:6.1f} us = {r[f'{stab}_every_100_{k}']:5.1f} x aba")
     print(f"  loop cost per step / aba (AB3 + velocity correction): {r['velocity_correction_auto']:.1f} "
-          f"({r['velocity_correction_every_100_auto']:.1f} saving every 100th)   targets <= 10 (issue 2), <= 6 (issue 5)")
+          f"({r['velocity_correction_every_100_auto']:.1f} saving every 100th)   targets <= 10, <= 6")
     print(f"  velocity-correction overhead: {r['vc_overhead_auto']:.2f} ({r['vc_overhead_every_100_auto']:.2f} saving "
           f"every 100th; Python path {r['vc_overhead_python']:.2f} / {r['vc_overhead_every_100_python']:.2f})   target <= 1.2")
     print(f"  compiled kernel speed-up over the Python path: {r['kernel_speedup']:.2f} "
