@@ -17,6 +17,10 @@
   minimum-kinetic-energy solution of B v_p = -c; v_p and v_h are M-orthogonal, so
   T = T_p + s² T_h and B v + c = 0 is kept. A step is not rescaled, and the skip counted,
   when T_h is ~0 (at rest) or the target is below U + T_p: never a NaN.
+  On a conservative system the target H0 is exact and rescaling reduces the error. On a driven
+  one the target is only as good as W, which is integrated from the computed velocities and so
+  accumulates their error over the run: H = H0 + W then holds to round-off and the order is kept,
+  but the trajectory error can grow (13-15x on the paper's driven wheel; demos/energy_rescaling.py).
 """
 from __future__ import annotations
 
