@@ -6,8 +6,8 @@ Remark 2), AB3 and RK4 at h = 0.01, 0.005, 0.0025 over 20 s, all with the veloci
 
 * ``plain``    no rescaling;
 * ``H0 + W``   rescaling to H0 + W, W integrated with the step (what ``--energy`` does);
-* ``exact W``  rescaling to H0 + W(t) with the exact work from the closed form (a diagnostic:
-  no simulation knows it);
+* ``exact W``  rescaling to H0 + W(t) with the exact work from the closed form
+  (``EnergyRescaling(work=...)``; a diagnostic: no simulation of a general system knows it);
 
 and the errors, at T, of the plain run's H and W against the closed form. Errors are maxima over
 the saved states of |q - q_ref| and |v - v_ref| against ``pin_nh.references.rolling_wheel``
@@ -24,27 +24,12 @@ from pathlib import Path
 import numpy as np
 
 from pin_nh import ConstrainedSystem, get_scene, simulate
-from pin_nh.integrators import Space, State, make_integrator
 from pin_nh.references import rolling_wheel, rolling_wheel_velocity
 from pin_nh.stabilizers import EnergyRescaling
 
 HERE = Path(__file__).resolve().parent
 HS = (0.01, 0.005, 0.0025)
 T = 20.0
-
-
-class ExactWorkTarget(EnergyRescaling):
-    """Eq. 17b with the target H0 + W(t), W given in closed form instead of integrated."""
-
-    def __init__(self, integrator, work):
-        super().__init__(integrator)
-        self.work = work
-
-    def step(self, s, final=None):
-        self._advance(s, final)
-        v = self._correct(s)
-        x = s.state
-        self.integrator.set_velocity(s, self.rescale(x.t, x.q, v, self.work(x.t)))
 
 
 def exact_work(t):
@@ -73,21 +58,6 @@ def quadrature_error(integrator, h):
     return abs(W - exact_work(T))
 
 
-def run_exact_target(scene, integrator, h, save_every):
-    """A fixed-step run of the ExactWorkTarget stabilizer (the loop of simulate, without checks)."""
-    system = scene.system()
-    stab = ExactWorkTarget(make_integrator(integrator), exact_work)
-    s = stab.init(system, State(0.0, scene.q0.copy(), scene.v0.copy()), h, Space(system.model, True))
-    ts, qs, vs = [s.state.t], [s.state.q.copy()], [s.state.v.copy()]
-    for k in range(1, int(round(T / h)) + 1):
-        stab.step(s)
-        if k % save_every == 0:
-            ts.append(s.state.t)
-            qs.append(s.state.q.copy())
-            vs.append(s.state.v.copy())
-    return np.array(ts), np.array(qs), np.array(vs)
-
-
 def errors(t, q, v, reference):
     q_ref, v_ref = reference(t)
     return float(np.abs(q - q_ref).max()), float(np.abs(v - v_ref).max())
@@ -108,7 +78,9 @@ def driven(integrator, h):
             out["dW"] = abs(tr.work[-1] - W_exact)
         else:
             out["energy_error"] = float(tr.energy_error.max())
-    out["exact W"] = errors(*run_exact_target(scene, integrator, h, se), rolling_wheel)
+    tr = simulate(scene.system(), scene.q0, scene.v0, T=T, dt=h, integrator=integrator, save_every=se,
+                  stabilizer=lambda integ: EnergyRescaling(integ, work=exact_work))
+    out["exact W"] = errors(tr.t, tr.q, tr.v, rolling_wheel)
     out["dW_quadrature"] = quadrature_error(integrator, h)
     return out
 

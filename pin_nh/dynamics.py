@@ -36,6 +36,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg
 
+from .constraints import RollingContact
 from .errors import ConstraintError, InputError
 from .kernel import make_kernel
 
@@ -88,7 +89,7 @@ class ConstrainedSystem:
         self.tau = np.zeros(self.nv)
         self._zero = np.zeros(self.nv)
         self._at = None              # what ``data`` holds: (q, t, with M) - see _positions
-        self.correction_norm = None  # ‖ṽ - v‖ of the last projection, if the kernel computed it
+        self.correction_norm = None  # ‖ṽ - v‖₂ of the last projection
         self.kernel, self.kernel_note = make_kernel(self, kernel)   # note: 'compiled' or why not
 
     # --- applied forces and energies ---------------------------------------------------
@@ -178,6 +179,14 @@ class ConstrainedSystem:
             return self.kernel.measure(v)
         return self.residual(t, q, v), self.energy(q, v)
 
+    def contact_heights(self, t, q):
+        """Heights z of the rolling contacts' geometric contact points at q, in constraint order."""
+        if self.kernel is not None:
+            self._positions(q, t, False)
+            return self.kernel.heights().tolist()
+        pin.forwardKinematics(self.model, self.data, q)
+        return [float(c.point(self.model, self.data)[2]) for c in self.constraints if isinstance(c, RollingContact)]
+
     def mobility(self, t=None, q=None) -> int:
         """nv − rank(B): how many independent velocities the constraints leave (at (q, t) if
         given, else at the last row selection). 0 means the constraints are inconsistent
@@ -258,7 +267,7 @@ class ConstrainedSystem:
         Baumgarte, Eq. 3). Returns ``(a, power)`` with power = (τ - Bᵀλ)·v, the rate of the
         work W that enters the energy target H0 + W.
         """
-        tau = self._zero if self.forces is None else self.forces(t, q, v)
+        tau = self.applied(t, q, v)
         if self.kernel is not None:
             return self._rhs_kernel(t, q, v, tau, gamma)
         model, data = self.model, self.data
@@ -290,18 +299,14 @@ class ConstrainedSystem:
         self._lam_pin = lam
         return a, float(tau @ v + lam @ (B @ v))      # forwardDynamics returns a new array
 
-    def _kernel_failed(self, q, t):
-        """A kernel call found a degenerate contact: raise that contact's own error."""
-        self._fill_B(q, t)
-
     def _rhs_kernel(self, t, q, v, tau, gamma):
         """:meth:`rhs` in one kernel call (same steps: kinematics, B, drift, KKT on the kept rows)."""
-        kernel, at = self.kernel, self._at
-        reuse = at is not None and at[0] is q and at[1] == t and at[2]
+        kernel = self.kernel
+        reuse = self._cached(q, t, True)
         self._at = None
         out = kernel.rhs(q, v, tau, reuse, gamma)
-        if out is None:
-            self._kernel_failed(q, t)
+        if out is None:                       # a degenerate contact: _fill_B raises its own error
+            self._fill_B(q, t)
         self._at = (q, t, True)
         self._since_check += 1
         if self.rank_checks == 0 or self._since_check >= self.rank_check_interval:
@@ -345,18 +350,23 @@ class ConstrainedSystem:
         projection is Pinocchio's ``impulseDynamics`` (perfectly inelastic impact) in C++.
         Returns the corrected velocity (a new array).
         """
-        if self.kernel is not None and metric == "mass" and self.rank_checks:
-            return self._project_kernel(t, q, v)
         if metric not in ("mass", "euclidean"):
             raise InputError(f"metric must be 'mass' or 'euclidean', got {metric!r}")
-        self.correction_norm = None          # ‖ṽ - v‖ when the kernel computed it
         if self.m == 0:
+            self.correction_norm = 0.0
             return v.copy()
         if self.rank_checks == 0:
             self.select_rows(t, q)
         mass = metric == "mass"
         if mass and self.kernel is not None:
             return self._project_kernel(t, q, v)
+        v_new = self._project_python(t, q, v, mass)
+        dv = v_new - v
+        self.correction_norm = math.sqrt(dv @ dv)
+        return v_new
+
+    def _project_python(self, t, q, v, mass):
+        """:meth:`project` with numpy and Pinocchio's Python bindings (the reference path)."""
         self._positions(q, t, mass)
         for attempt in range(2):
             if self.rank == 0:
@@ -380,32 +390,32 @@ class ConstrainedSystem:
                 v_new = v - W @ mu
             if self.rows is None or attempt == 1:
                 break
-            # dropped rows must follow: if not, the rank structure changed here
             full = self.B @ v_new
             if self.rheonomic:
                 full += self.c
-            scale = 1.0 + self._Bmax * (math.sqrt(v @ v) + math.sqrt(v_new @ v_new))
-            if math.sqrt(full @ full) <= self.dropped_row_rtol * scale:
+            if self._dropped_rows_follow(v, v_new, math.sqrt(full @ full)):
                 break
             self.select_rows()
         return v_new
+
+    def _dropped_rows_follow(self, v, v_new, full):
+        """Whether the rows left out of the projection hold at v_new too (``full`` = ‖B v_new + c‖
+        over all rows); if not, the rank structure changed here and the rows are chosen again."""
+        scale = 1.0 + self._Bmax * (math.sqrt(v @ v) + math.sqrt(v_new @ v_new))
+        return full <= self.dropped_row_rtol * scale
 
     def _project_kernel(self, t, q, v):
         """:meth:`project` (mass metric, c = 0) in one kernel call: Pinocchio's impulseDynamics on
         the kept rows, with the same check that dropped rows follow."""
         for attempt in range(2):
-            at = self._at
-            reuse = at is not None and at[0] is q and at[1] == t and at[2]
+            reuse = self._cached(q, t, True)
             self._at = None
             out = self.kernel.project(q, v, reuse)
-            if out is None:
-                self._kernel_failed(q, t)
+            if out is None:                   # a degenerate contact: _fill_B raises its own error
+                self._fill_B(q, t)
             self._at = (q, t, True)
             v_new, full, self.correction_norm = out
-            if self.rows is None or attempt == 1:
-                break
-            scale = 1.0 + self._Bmax * (math.sqrt(v @ v) + math.sqrt(v_new @ v_new))
-            if full <= self.dropped_row_rtol * scale:
+            if self.rows is None or attempt == 1 or self._dropped_rows_follow(v, v_new, full):
                 break
             self.select_rows()
         return v_new

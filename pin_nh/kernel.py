@@ -92,9 +92,8 @@ def make_kernel(system, choice="auto"):
         return None, "no constraints (one pin.aba per right-hand side)"
     specs = [_spec(c) for c in system.constraints]
     missing = [c.describe() for c, s in zip(system.constraints, specs) if s is None]
-    reason = _why if _kernel is None else (
-        f"the compiled kernel covers rolling and fixed-ground skate contacts, not {', '.join(missing)}"
-        if missing else "")
+    reason = (f"the compiled kernel covers rolling and fixed-ground skate contacts, not {', '.join(missing)}"
+              if missing else _why if _kernel is None else "")
     if reason:
         if choice == "compiled":
             raise InputError(f"kernel='compiled': {reason}")

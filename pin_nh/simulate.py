@@ -14,7 +14,6 @@ import sys
 import time
 
 import numpy as np
-import pinocchio as pin
 
 from .constraints import RollingContact
 from .errors import ConstraintError, InputError
@@ -134,13 +133,7 @@ class _ContactHeight:
     def add(self, system, t, q):
         if not self.contacts:
             return
-        if system.kernel is not None:
-            system.evaluate(t, q)              # B at q (usually there already): the contact frames
-            zs = system.kernel.heights().tolist()
-        else:
-            pin.forwardKinematics(system.model, system.data, q)
-            zs = [float(con.point(system.model, system.data)[2]) for con in self.contacts]
-        for con, z in zip(self.contacts, zs):
+        for con, z in zip(self.contacts, system.contact_heights(t, q)):
             if abs(z) > self.worst[0]:
                 self.worst = (abs(z), con.name, float(t))
             if self.first is None and abs(z) > self.tol * max(1.0, con.radius):
@@ -168,7 +161,8 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
         (RK45, DOP853, Radau, ...; then ``dt`` is the largest step and rtol/atol apply).
     stabilizer : ``none``, ``baumgarte`` (gain ``gamma``, Eq. 3) or ``velocity_correction``
         (Eq. 14/16 with ``metric`` "mass" or "euclidean"; ``energy=True`` adds Eq. 17b with
-        target H0 + W).
+        target H0 + W); or a callable ``integrator -> stabilizer`` building one of
+        :mod:`pin_nh.stabilizers` (or a subclass) with other settings.
     save_every : keep every K-th step (the last state is always kept).
     max_condition : the run stops (status "diverged", the message naming the time and the
         value) when cond(M) or cond(B M⁻¹ Bᵀ) at a checked state exceeds it; min/max of both
@@ -196,7 +190,8 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
     if isinstance(max_condition, bool) or not isinstance(max_condition, numbers.Real) or not max_condition > 0:
         raise InputError(f"max_condition must be a number > 0 (inf: no limit), got {max_condition!r}")
     integ = make_integrator(integrator, rtol=rtol, atol=atol)
-    stab = make_stabilizer(stabilizer, integ, gamma=gamma, metric=metric, energy=energy)
+    stab = stabilizer(integ) if callable(stabilizer) else make_stabilizer(
+        stabilizer, integ, gamma=gamma, metric=metric, energy=energy)
     space = Space(model, system.robot.is_vector_space())
     t_end = t0 + T
     ratio = T / dt

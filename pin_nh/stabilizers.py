@@ -126,13 +126,9 @@ class VelocityCorrection(NoStabilization):
 
     def _correct(self, s):
         x = s.state
-        system = self.system
-        v = system.project(x.t, x.q, x.v, self.metric)
+        v = self.system.project(x.t, x.q, x.v, self.metric)
         self.corrections += 1
-        n = system.correction_norm
-        if n is None:
-            dv = v - x.v
-            n = math.sqrt(dv @ dv)
+        n = self.system.correction_norm
         if n > self.max_correction:
             self.max_correction = n
         return v
@@ -151,9 +147,12 @@ class EnergyRescaling(VelocityCorrection):
 
     name = "energy"
 
-    def __init__(self, integrator, metric="mass", rest_tol=1e-14):
+    def __init__(self, integrator, metric="mass", rest_tol=1e-14, work=None):
+        """``work``: optional W(t) to use as the target's work instead of the W integrated with
+        the step, when the work of the inputs is known in closed form."""
         super().__init__(integrator, metric)
         self.rest_tol = float(rest_tol)
+        self.work = work
         self.rescalings = 0
         self.skipped_at_rest = 0
         self.skipped_below_potential = 0
@@ -161,7 +160,10 @@ class EnergyRescaling(VelocityCorrection):
         self.H0 = None
 
     def params(self):
-        return {"metric": self.metric, "energy": True}
+        p = {"metric": self.metric, "energy": True}
+        if self.work is not None:
+            p["work"] = "given"
+        return p
 
     def init(self, system, state, h, space, **kw):
         s = super().init(system, state, h, space, **kw)
@@ -198,7 +200,8 @@ class EnergyRescaling(VelocityCorrection):
         self._advance(s, final)
         v = self._correct(s)
         x = s.state
-        self.integrator.set_velocity(s, self.rescale(x.t, x.q, v, x.w))
+        w = x.w if self.work is None else self.work(x.t)
+        self.integrator.set_velocity(s, self.rescale(x.t, x.q, v, w))
 
     def counters(self):
         c = super().counters()

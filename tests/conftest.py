@@ -51,17 +51,26 @@ def rng():
     return np.random.default_rng(12345)
 
 
-@pytest.fixture(params=["compiled", "python"])
-def kernel(request):
-    """Both implementations of the per-step hot path: the compiled kernel and the Python one.
-
-    The kernel is optional in a plain user install (no C++ compiler at install time); CI builds
-    it, so there its absence fails instead of skipping."""
+def require_compiled_kernel():
+    """Skip (plain user install without a C++ compiler: the kernel is optional, and the reason
+    says how to get it) or, under CI, which builds it, fail when the compiled kernel is absent."""
     import os
 
     from pin_nh import kernel as compiled
-    if request.param == "compiled" and not compiled.available():
-        if os.environ.get("CI"):
+    if not compiled.available():
+        if os.environ.get("CI", "").lower() == "true":
             pytest.fail(f"CI builds the compiled kernel, but: {compiled.status()}")
-        pytest.skip(compiled.status())
+        pytest.skip(f"optional compiled kernel: {compiled.status()}")
+
+
+@pytest.fixture
+def compiled_kernel():
+    require_compiled_kernel()
+
+
+@pytest.fixture(params=["compiled", "python"])
+def kernel(request):
+    """Both implementations of the per-step hot path: the compiled kernel and the Python one."""
+    if request.param == "compiled":
+        require_compiled_kernel()
     return request.param

@@ -1,6 +1,5 @@
 """The compiled kernel against the Python path (the reference), and when each is used."""
 import math
-import os
 
 import numpy as np
 import pinocchio as pin
@@ -12,9 +11,6 @@ from pin_nh import kernel as compiled
 from pin_nh.errors import ConstraintError, InputError
 from pin_nh.scene import builtin_scenes
 
-# optional in a plain user install (no C++ compiler); CI builds it, so there these tests run and fail
-needs_kernel = pytest.mark.skipif(not compiled.available() and not os.environ.get("CI"),
-                                  reason=f"optional compiled kernel: {compiled.status()}")
 
 
 def states(scene, rng, n=4):
@@ -24,7 +20,7 @@ def states(scene, rng, n=4):
         yield float(tr.t[k]), tr.q[k].copy(), tr.v[k] + 0.3 * rng.normal(size=tr.v.shape[1])
 
 
-@needs_kernel
+@pytest.mark.usefixtures("compiled_kernel")
 @pytest.mark.parametrize("name", list(builtin_scenes()))
 def test_kernel_matches_the_python_path_on_every_builtin_scene(name, rng):
     scene = get_scene(name)
@@ -55,7 +51,7 @@ def test_kernel_matches_the_python_path_on_every_builtin_scene(name, rng):
             assert cM1 == pytest.approx(cM2, rel=1e-8) and cG1 == pytest.approx(cG2, rel=1e-8)
 
 
-@needs_kernel
+@pytest.mark.usefixtures("compiled_kernel")
 @pytest.mark.parametrize("name", ["rolling_wheel", "diff_drive", "car"])
 def test_trajectories_agree_to_round_off(name):
     """Same steps, same Pinocchio algorithms: the two paths differ by round-off only."""
@@ -67,7 +63,7 @@ def test_trajectories_agree_to_round_off(name):
     assert runs[0].summary["max_contact_height"] == pytest.approx(runs[1].summary["max_contact_height"], abs=1e-12)
 
 
-@needs_kernel
+@pytest.mark.usefixtures("compiled_kernel")
 def test_degenerate_contact_gives_the_python_error_message():
     robot = tilted_wheel_model()
     system = ConstrainedSystem(robot, [RollingContact(robot, "wheel", 0.3)], kernel="compiled")
@@ -114,7 +110,7 @@ def test_status_says_compiled_or_why_not():
     assert s == "compiled" if compiled.available() else ("reinstall" in s)
 
 
-@needs_kernel
+@pytest.mark.usefixtures("compiled_kernel")
 def test_a_kernel_built_from_other_sources_or_versions_is_not_used(tmp_path):
     from pathlib import Path
     from types import SimpleNamespace
@@ -131,7 +127,7 @@ def test_a_kernel_built_from_other_sources_or_versions_is_not_used(tmp_path):
     assert "built for pinocchio 3.9.0" in compiled.mismatch(old, source)
 
 
-@needs_kernel
+@pytest.mark.usefixtures("compiled_kernel")
 def test_kernel_measure_checks_the_velocity_size():
     scene = get_scene("car")
     system = scene.system(kernel="compiled")
@@ -145,5 +141,5 @@ def test_cli_version_names_the_versions_and_the_kernel(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["--version"])
     assert exc.value.code == 0
-    out = capsys.readouterr().out
+    out = " ".join(capsys.readouterr().out.split())        # argparse wraps the line
     assert f"pinocchio {pin.__version__}" in out and f"kernel: {compiled.status()}" in out
