@@ -27,20 +27,20 @@ from .errors import ConstraintError, ModelError
 
 LWA = pin.LOCAL_WORLD_ALIGNED
 
-_AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
 
-
-
-def joint_axis(joint_model) -> np.ndarray:
-    """Rotation axis (in the joint frame) of a revolute joint, bounded or continuous."""
-    short = joint_model.shortname()
-    for prefix in ("JointModelRUB", "JointModelR"):
-        tail = short[len(prefix):]
-        if short.startswith(prefix) and tail in _AXES:
-            return np.array(_AXES[tail])
-    if short in ("JointModelRevoluteUnaligned", "JointModelRevoluteUnboundedUnaligned"):
-        return np.array(joint_model.axis, dtype=float)
-    raise ModelError(f"a rolling wheel needs a revolute joint, got {short}")
+def joint_axis(model, jid) -> np.ndarray:
+    """Unit rotation axis, in the joint frame, of the revolute joint ``jid`` (bounded or
+    continuous, axis aligned with x/y/z or not, either sign): the angular part of the joint's
+    motion subspace S, which for a revolute joint is constant (a pure unit rotation)."""
+    jm = model.joints[jid]
+    short = jm.shortname()
+    if jm.nv == 1:
+        jd = jm.createData()
+        jm.calc(jd, pin.neutral(model))
+        S = np.asarray(jd.S, dtype=float).ravel()
+        if S.size == 6 and np.allclose(S[:3], 0.0, atol=1e-12) and abs(np.linalg.norm(S[3:]) - 1.0) < 1e-9:
+            return S[3:].copy()
+    raise ModelError(f"a rolling wheel needs a revolute joint, got {short} for {model.names[jid]!r}")
 
 
 def _cross(a, b):
@@ -112,7 +112,7 @@ class RollingContact(Constraint):
         self.radius = float(radius)
         self.jid = robot.joint_id(joint)
         jm = robot.model.joints[self.jid]
-        joint_axis(jm)                        # a revolute joint, or a clear error
+        self.axle = joint_axis(robot.model, self.jid)   # a revolute joint, or a clear error
         self.iv = jm.idx_v
         self.name = f"rolling({joint})"
         self._geo = None
@@ -131,7 +131,7 @@ class RollingContact(Constraint):
     def point(self, model, data):
         """World position of the geometric contact point p = C + r d."""
         oMi = data.oMi[self.jid]
-        a = oMi.rotation @ joint_axis(model.joints[self.jid])
+        a = oMi.rotation @ self.axle
         _, d, _, _ = self._frame(a)
         return oMi.translation + self.radius * np.asarray(d)
 

@@ -44,7 +44,7 @@ def disk_parameters(scene):
     The thickness is r/1000: pin_nh's contact is the rim of the disk's mid-plane, and a thick
     peer's cylinder would roll on the edge of its rim instead (2 cm, the URDF's collision
     cylinder, lowers the contact by (t/2) sin(lean) and changes the motion)."""
-    from .constraints import RollingContact, joint_axis
+    from .constraints import RollingContact
     rolls = [c for c in scene.constraints if isinstance(c, RollingContact)]
     if len(rolls) != 1:
         raise InputError(f"the peers' disk needs a scene with one rolling contact, {scene.name!r} has {len(rolls)}")
@@ -58,7 +58,7 @@ def disk_parameters(scene):
     I = model.inertias[jid]
     thickness = 1e-3 * con.radius
     return {"radius": con.radius, "thickness": thickness, "joint": con.joint, "jid": jid, "mass": float(I.mass),
-            "com": np.array(I.lever), "inertia": np.array(I.inertia), "axle": np.array(joint_axis(model.joints[jid]), float)}
+            "com": np.array(I.lever), "inertia": np.array(I.inertia), "axle": con.axle.copy()}
 
 
 def _f(*xs):

@@ -88,6 +88,56 @@ def test_diff_drive_equal_torques_drive_straight_with_the_closed_form_speed(inte
     np.testing.assert_allclose(traj.v[:, 0], acc * traj.t, rtol=1e-9, atol=1e-12)
 
 
+def test_wheel_axis_of_either_sign_drives_the_same_robot(tmp_path):
+    """A right wheel declared with axis 0 -1 0 (Pinocchio builds a RevoluteUnboundedUnaligned
+    joint, common for right-hand wheels) is the same wheel turning the other way: with its
+    torque negated the base follows the built-in robot's path, and its angle is the negative."""
+    urdf = (robots_dir() / "diff_drive" / "diff_drive.urdf").read_text()
+    i = urdf.index('<joint name="wheel_right_joint"')
+    j = urdf.index("</joint>", i)
+    flipped = urdf[:i] + urdf[i:j].replace('<axis xyz="0 1 0"/>', '<axis xyz="0 -1 0"/>') + urdf[j:]
+    assert flipped != urdf
+    (tmp_path / "flipped.urdf").write_text(flipped)
+    runs = []
+    for sign, robot in ((1.0, {"builtin": "diff_drive", "root_joint": "planar"}),
+                        (-1.0, {"urdf": str(tmp_path / "flipped.urdf"), "root_joint": "planar"})):
+        doc = scene_doc("diff_drive")
+        doc["robot"] = robot
+        doc["inputs"]["torque"] = {"wheel_left_joint": "0.05", "wheel_right_joint": f"{sign} * (0.05 + 0.04*sin(t))"}
+        sc = load_scene(doc)
+        assert sc.robot.model.joints[sc.robot.joint_id("wheel_right_joint")].shortname().endswith(
+            "Unaligned" if sign < 0 else "RUBY")
+        traj = sc.run(integrator="rk4", dt=0.005, T=3.0)
+        check_run(traj, rows=6, rank=5)
+        runs.append((sc, traj))
+    (a_sc, a), (b_sc, b) = runs
+    assert yaw(a)[-1] > 0.05                                   # it turned: the right wheel matters
+    np.testing.assert_allclose(b.q[:, :4], a.q[:, :4], atol=1e-12)
+    wr = a_sc.robot.q_slice("wheel_right_joint")
+    ang = lambda sc, tr: np.unwrap(np.arctan2(tr.q[:, wr][:, 1], tr.q[:, wr][:, 0]))   # noqa: E731
+    np.testing.assert_allclose(ang(b_sc, b), -ang(a_sc, a), atol=1e-10)
+
+
+def test_joint_axis_reads_any_revolute_axis_and_refuses_other_joints(tmp_path):
+    from pin_nh.constraints import joint_axis
+    from pin_nh.errors import ModelError
+    (tmp_path / "axes.urdf").write_text(
+        '<robot name="axes"><link name="base"/><link name="a"/><link name="b"/><link name="c"/><link name="d"/>'
+        '<joint name="neg_z" type="continuous"><parent link="base"/><child link="a"/><axis xyz="0 0 -1"/></joint>'
+        '<joint name="tilted" type="revolute"><parent link="base"/><child link="b"/><axis xyz="0 3 4"/>'
+        '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint>'
+        '<joint name="plain_y" type="continuous"><parent link="base"/><child link="c"/><axis xyz="0 1 0"/></joint>'
+        '<joint name="slide" type="prismatic"><parent link="base"/><child link="d"/><axis xyz="1 0 0"/>'
+        '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>')
+    model = pin.buildModelFromUrdf(str(tmp_path / "axes.urdf"))
+    axis = {name: joint_axis(model, model.getJointId(name)) for name in ("neg_z", "tilted", "plain_y")}
+    np.testing.assert_allclose(axis["neg_z"], [0, 0, -1], atol=1e-15)
+    np.testing.assert_allclose(axis["tilted"], [0, 0.6, 0.8], atol=1e-15)
+    np.testing.assert_allclose(axis["plain_y"], [0, 1, 0], atol=1e-15)
+    with pytest.raises(ModelError, match="needs a revolute joint.*'slide'"):
+        joint_axis(model, model.getJointId("slide"))
+
+
 def test_diff_drive_trailing_caster_realigns():
     """A caster set across the direction of travel swings back behind its swivel axis."""
     doc = scene_doc("diff_drive")
