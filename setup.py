@@ -6,6 +6,7 @@ requirements. It is optional: without a C++ compiler the install still succeeds 
 its Python path (``pin_nh.kernel.status()`` says why).
 """
 import hashlib
+import importlib.metadata
 import importlib.util
 import sys
 from pathlib import Path
@@ -22,6 +23,21 @@ def cmeel_prefix() -> Path:
     return Path(spec.origin).resolve().parents[4]
 
 
+def eigen_include(prefix: Path) -> Path:
+    """Eigen's headers: beside Pinocchio's, or from ``cmeel-eigen`` (a build requirement) in the
+    build environment. When the target environment already has ``pin``, cmeel's path hook makes
+    that Pinocchio the importable one, and its prefix has no Eigen (only ``pin``'s runtime
+    dependencies are installed there)."""
+    candidates = [prefix / "include" / "eigen3"]
+    for dist in importlib.metadata.distributions(name="cmeel-eigen"):
+        candidates.append(Path(str(dist.locate_file("cmeel.prefix/include/eigen3"))))
+    for d in candidates:
+        if (d / "Eigen" / "Core").is_file():
+            return d
+    raise RuntimeError("Eigen's headers not found (looked in " + ", ".join(map(str, candidates)) + "); "
+                       "the build requirement cmeel-eigen provides them")
+
+
 class BuildKernel(build_ext):
     """Fill in the cmeel prefix's paths at build time (they live in the build environment)."""
 
@@ -30,12 +46,13 @@ class BuildKernel(build_ext):
             import numpy
 
             prefix = cmeel_prefix()
+            eigen = eigen_include(prefix)
         except (ImportError, RuntimeError) as exc:      # optional: the rest installs without it
             print(f"warning: pin_nh._kernel not built: {exc}", file=sys.stderr)
             self.extensions = []
             return
         for ext in self.extensions:
-            ext.include_dirs += [str(prefix / "include"), str(prefix / "include" / "eigen3"), numpy.get_include()]
+            ext.include_dirs += [str(prefix / "include"), str(eigen), numpy.get_include()]
             ext.library_dirs += [str(prefix / "lib")]
             # found at run time from the pin wheel's copies, which `import pinocchio` loads first
             ext.runtime_library_dirs += ["$ORIGIN/../cmeel.prefix/lib"]
