@@ -49,6 +49,7 @@ struct Contact {
   pin::Index id;  // joint id (rolling) or frame id (skate)
   int iv;         // rolling: velocity index of the wheel joint
   double radius;  // rolling
+  bool normal;    // rolling: a third row, the contact point's vertical velocity
   Eigen::Vector3d direction;  // skate: blade direction in the frame
   // geometry at the last fill_B
   double ax, ay, az, n, sx, sy, sz, t1x, t1y, t2x, t2y;  // rolling
@@ -92,9 +93,10 @@ class Kernel {
         con.id = bp::extract<int>(c[1]);
         con.iv = bp::extract<int>(c[2]);
         con.radius = bp::extract<double>(c[3]);
+        con.normal = bp::extract<bool>(c[4]);
         if (con.id <= 0 || con.id >= static_cast<pin::Index>(model_.njoints) || con.iv < 0 || con.iv >= nv)
           throw std::invalid_argument("rolling contact: joint id or velocity index out of range");
-        rows_per_.push_back(2);
+        rows_per_.push_back(con.normal ? 3 : 2);
       } else if (kind == "skate") {
         con.kind = SKATE;
         con.id = bp::extract<int>(c[1]);
@@ -284,21 +286,24 @@ class Kernel {
     c.sx = c.radius * c.az * c.t2x;
     c.sy = c.radius * c.az * c.t2y;
     c.sz = -c.radius * c.n;
-    Eigen::Matrix<double, 2, 6> T;
+    Eigen::Matrix<double, 3, 6> T;
     T << c.t1x, c.t1y, 0.0, -c.t1y * c.sz, c.t1x * c.sz, c.t1y * c.sx - c.t1x * c.sy,
-         c.t2x, c.t2y, 0.0, -c.t2y * c.sz, c.t2x * c.sz, c.t2y * c.sx - c.t2x * c.sy;
-    B.middleRows(row, 2).noalias() = T * J_;
+         c.t2x, c.t2y, 0.0, -c.t2y * c.sz, c.t2x * c.sz, c.t2y * c.sx - c.t2x * c.sy,
+         0.0, 0.0, 1.0, c.sy, -c.sx, 0.0;
+    const int k = c.normal ? 3 : 2;
+    B.middleRows(row, k).noalias() = T.topRows(k) * J_;
     return true;
   }
 
-  // RollingContact.fill_drift: tᵢᵀ (a_C + α × s + ω × ṡ) + ṫᵢᵀ (v_C + ω × s), ṡ from ȧ = ω × a.
+  // RollingContact.fill_drift: tᵢᵀ (a_C + α × s + ω × ṡ) + ṫᵢᵀ (v_C + ω × s), ṡ from ȧ = ω × a;
+  // the normal row (ė_z = 0): e_zᵀ (a_C + α × s + ω × ṡ).
   void rolling_drift(const Contact& c, double* out) {
     const pin::Motion vel = pin::getVelocity(model_, data_, static_cast<pin::JointIndex>(c.id), pin::LOCAL_WORLD_ALIGNED);
     const pin::Motion acc =
         pin::getClassicalAcceleration(model_, data_, static_cast<pin::JointIndex>(c.id), pin::LOCAL_WORLD_ALIGNED);
     const double vx = vel.linear()[0], vy = vel.linear()[1];
     const double wx = vel.angular()[0], wy = vel.angular()[1], wz = vel.angular()[2];
-    const double cx = acc.linear()[0], cy = acc.linear()[1];
+    const double cx = acc.linear()[0], cy = acc.linear()[1], cz = acc.linear()[2];
     const double alx = acc.angular()[0], aly = acc.angular()[1], alz = acc.angular()[2];
     const double r = c.radius;
     const double adx = wy * c.az - wz * c.ay, ady = wz * c.ax - wx * c.az, adz = wx * c.ay - wy * c.ax;
@@ -311,6 +316,7 @@ class Kernel {
     const double uy = vy + (wz * c.sx - wx * c.sz);
     out[0] = c.t1x * gx + c.t1y * gy + t2dy * ux - t2dx * uy;
     out[1] = c.t2x * gx + c.t2y * gy + t2dx * ux + t2dy * uy;
+    if (c.normal) out[2] = cz + (alx * c.sy - aly * c.sx) + (wx * sdy - wy * sdx);
   }
 
   // SkateContact.fill_B (fixed ground): nᵀ J_lin, n the ground normal of the blade.

@@ -101,11 +101,19 @@ class RollingContact(Constraint):
     acceleration of a material point:
     d/dt [tᵢᵀ (v_C + ω × s)] = tᵢᵀ (a_C + α × s + ω × ṡ) + ṫᵢᵀ (v_C + ω × s), with ṡ = r ḋ and
     ṫᵢ from ȧ = ω × a (a material point would give ω × (ω × s) instead of ω × ṡ).
+
+    ``normal=True`` adds a third row e_zᵀ (v_C + ω × s) = 0: the contact point does not leave
+    the ground. p is the lowest point of the wheel's rim, so this is exactly d/dt of the
+    holonomic condition z_p(q) = 0 (its drift has the same form, with ė_z = 0). A robot whose
+    structure cannot move the wheel vertically (a planar root, the paper's wheel, the disk's
+    contact-point coordinates) has it for free; a free-flyer root needs it, or nothing holds
+    the robot up. ``normal=None`` (the default) adds it when the robot's root joint is a
+    free flyer.
     """
 
     rows = 2
 
-    def __init__(self, robot, joint: str, radius: float):
+    def __init__(self, robot, joint: str, radius: float, normal=None):
         if isinstance(radius, bool) or not (isinstance(radius, (int, float)) and math.isfinite(radius) and radius > 0):
             raise ModelError(f"rolling contact on {joint!r}: radius must be a positive number, got {radius!r}")
         self.joint = joint
@@ -114,6 +122,12 @@ class RollingContact(Constraint):
         jm = robot.model.joints[self.jid]
         self.axle = joint_axis(robot.model, self.jid)   # a revolute joint, or a clear error
         self.iv = jm.idx_v
+        if normal is None:
+            normal = getattr(robot, "root_joint", "none") == "freeflyer"
+        if not isinstance(normal, bool):
+            raise ModelError(f"rolling contact on {joint!r}: normal must be true or false, got {normal!r}")
+        self.normal = normal
+        self.rows = 3 if normal else 2
         self.name = f"rolling({joint})"
         self._geo = None
 
@@ -142,16 +156,19 @@ class RollingContact(Constraint):
         n, d, t1, t2 = self._frame(a)
         sx, sy, sz = r * d[0], r * d[1], r * d[2]
         self._geo = (a, n, (sx, sy, sz), t1, t2)
-        # B = [T, -T skew(s)] J  with T = [t₁ t₂]ᵀ: rows of the contact point's velocity
-        np.dot(np.array([[t1[0], t1[1], 0.0, -t1[1] * sz, t1[0] * sz, t1[1] * sx - t1[0] * sy],
-                         [t2[0], t2[1], 0.0, -t2[1] * sz, t2[0] * sz, t2[1] * sx - t2[0] * sy]]), J, out=B)
-        c[0] = c[1] = 0.0
+        # B = [T, -T skew(s)] J  with T = [t₁ t₂ (e_z)]ᵀ: rows of the contact point's velocity
+        T = [[t1[0], t1[1], 0.0, -t1[1] * sz, t1[0] * sz, t1[1] * sx - t1[0] * sy],
+             [t2[0], t2[1], 0.0, -t2[1] * sz, t2[0] * sz, t2[1] * sx - t2[0] * sy]]
+        if self.normal:
+            T.append([0.0, 0.0, 1.0, sy, -sx, 0.0])
+        np.dot(np.array(T), J, out=B)
+        c[:] = 0.0
 
     def fill_drift(self, model, data, q, v, t, drift):
         r = self.radius
         (ax, ay, az), n, (sx, sy, sz), (t1x, t1y), (t2x, t2y) = self._geo
         vx, vy, _, wx, wy, wz = pin.getVelocity(model, data, self.jid, LWA).vector.tolist()
-        cx, cy, _, alx, aly, alz = pin.getClassicalAcceleration(model, data, self.jid, LWA).vector.tolist()
+        cx, cy, cz, alx, aly, alz = pin.getClassicalAcceleration(model, data, self.jid, LWA).vector.tolist()
         # ȧ = ω × a
         adx, ady, adz = wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax
         # d = (a_z t₂, -n):  ḋ = (ȧ_z t₂ + a_z ṫ₂, -ṅ),  ṅ = t₂·ȧ_h,  ṫ₂ = (ȧ_h - t₂ ṅ) / n,  ṫ₁ = (ṫ₂y, -ṫ₂x)
@@ -165,6 +182,8 @@ class RollingContact(Constraint):
         uy = vy + (wz * sx - wx * sz)
         drift[0] = t1x * gx + t1y * gy + t2dy * ux - t2dx * uy
         drift[1] = t2x * gx + t2y * gy + t2dx * ux + t2dy * uy
+        if self.normal:
+            drift[2] = cz + (alx * sy - aly * sx) + (wx * sdy - wy * sdx)
 
 
 class SkateContact(Constraint):

@@ -72,7 +72,7 @@ def _spec(constraint):
     from .constraints import RollingContact, SkateContact
 
     if type(constraint) is RollingContact:
-        return ("rolling", constraint.jid, constraint.iv, constraint.radius)
+        return ("rolling", constraint.jid, constraint.iv, constraint.radius, constraint.normal)
     if type(constraint) is SkateContact and not constraint.rheonomic:
         return ("skate", constraint.fid, [float(x) for x in constraint.direction])
     return None

@@ -59,7 +59,7 @@ from .stabilizers import METRICS, NAMES as STABILIZERS
 KEYS = {
     "": {"name", "description", "robot", "contacts", "initial", "inputs", "integrator", "stabilizer"},
     "robot": {"urdf", "builtin", "package_dirs", "root_joint", "lock_joints"},
-    "contacts.rolling": {"type", "joint", "radius"},
+    "contacts.rolling": {"type", "joint", "radius", "normal"},
     "contacts.skate": {"type", "frame", "direction"},
     "initial": {"root", "q", "v"},
     "inputs": {"torque"},
@@ -291,7 +291,10 @@ def load_scene(source, name=None) -> Scene:
                     r = wheel_radius_from_urdf(robot.urdf_path, robot, con["joint"])
                 else:
                     r = _number(r, f"[[contacts]] #{i + 1} radius", positive=True)
-                constraints.append(RollingContact(robot, con["joint"], r))
+                normal = con.get("normal")
+                if normal is not None and not isinstance(normal, bool):
+                    raise SceneError(f"[[contacts]] #{i + 1} normal must be true or false, got {normal!r}")
+                constraints.append(RollingContact(robot, con["joint"], r, normal=normal))
             else:
                 if "frame" not in con:
                     raise SceneError(f"[[contacts]] #{i + 1} (skate) needs 'frame'")

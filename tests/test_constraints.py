@@ -62,9 +62,11 @@ def _fd_check(system, t, q, v, eps=1e-5):
     return analytic, fd
 
 
-def test_rolling_drift_matches_finite_difference_on_a_tilted_turning_wheel(kernel):
+@pytest.mark.parametrize("normal", [False, True], ids=["two_rows", "with_normal_row"])
+def test_rolling_drift_matches_finite_difference_on_a_tilted_turning_wheel(kernel, normal):
     robot = tilted_wheel_model()
-    system = ConstrainedSystem(robot, [RollingContact(robot, "wheel", 0.3)], kernel=kernel)
+    system = ConstrainedSystem(robot, [RollingContact(robot, "wheel", 0.3, normal=normal)], kernel=kernel)
+    assert system.m == (3 if normal else 2)
     q0 = pin.neutral(robot.model)
     R = pin.rpy.rpyToMatrix(0.35, 0.2, 0.7)                    # lean, pitch, heading
     q0[3:7] = pin.Quaternion(R).coeffs()
@@ -85,7 +87,7 @@ def test_rolling_drift_matches_finite_difference_on_a_tilted_turning_wheel(kerne
     w = pin.getVelocity(robot.model, system.data, con.jid, pin.LOCAL_WORLD_ALIGNED).angular
     s = con.point(robot.model, system.data) - system.data.oMi[con.jid].translation
     material = (acc.linear + np.cross(acc.angular, s) + np.cross(w, np.cross(w, s)))[:2]
-    assert np.abs(material - drift).max() > 1e-3
+    assert np.abs(material - drift[:2]).max() > 1e-3
 
 
 def test_skate_drift_matches_finite_difference_with_a_tilted_blade(rng, kernel):

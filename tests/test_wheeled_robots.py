@@ -152,6 +152,58 @@ def test_diff_drive_trailing_caster_realigns():
     assert abs(angle[-1]) < 0.01 * abs(angle[0])
 
 
+# --- free-flyer root: rolling contacts with the normal row --------------------------------
+def freeflyer_diff_drive(normal=None):
+    doc = scene_doc("diff_drive")
+    doc["robot"]["root_joint"] = "freeflyer"
+    doc["initial"]["root"] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    if normal is not None:
+        for con in doc["contacts"]:
+            con["normal"] = normal
+    return load_scene(doc)
+
+
+def test_freeflyer_diff_drive_rolls_like_the_planar_one_and_carries_its_weight(kernel):
+    """With a free-flyer root the rolling contacts get their normal row (the default there):
+    nothing but the contacts keeps the robot on the ground, and it must move exactly as the
+    planar-root robot (whose structure holds z, roll and pitch) while the normal multipliers
+    carry its weight: Σ λ_n = -m g (no vertical acceleration of the centre of mass)."""
+    planar = get_scene("diff_drive").run(integrator="rk4", dt=0.005, T=4.0)
+    sc = freeflyer_diff_drive()
+    system = sc.system(kernel=kernel)
+    assert [c.rows for c in system.constraints] == [3, 3, 3]
+    from pin_nh import simulate
+    ff = simulate(system, sc.q0, sc.v0, T=4.0, dt=0.005, integrator="rk4")
+    check_run(ff, rows=9, rank=8)                    # the drive wheels' lateral rows coincide
+    assert ff.summary["mobility"] == 2 and ff.summary["warnings"] == []
+    q = ff.q
+    assert np.abs(q[:, 2]).max() <= 1e-15 and np.abs(q[:, 3:5]).max() <= 1e-15    # z, roll, pitch
+    yaw_ff = 2 * np.arctan2(q[:, 5], q[:, 6])
+    assert yaw(planar)[-1] > 0.05
+    np.testing.assert_allclose(yaw_ff, yaw(planar), atol=1e-12)
+    # Pinocchio's SE(3) exponential loses ~1e-16/θ² of a step's sideways part at small turns,
+    # which the planar root's exponential of our own does not (see integrators.Space)
+    np.testing.assert_allclose(q[:, :2], planar.q[:, :2], atol=1e-9)
+    np.testing.assert_allclose(q[:, 7:], planar.q[:, 4:], atol=1e-12)
+    assert ff.energy_error.max() <= 1e-12
+    lam = system.multipliers(ff.t[-1], ff.q[-1], ff.v[-1])
+    mass = sum(I.mass for I in sc.robot.model.inertias)
+    g = np.linalg.norm(sc.robot.model.gravity.linear)
+    assert lam[2::3].sum() == pytest.approx(-mass * g, rel=1e-10)
+
+
+def test_freeflyer_without_normal_rows_is_warned_and_falls():
+    sc = freeflyer_diff_drive(normal=False)
+    assert [c.rows for c in sc.constraints] == [2, 2, 2]
+    traj = sc.run(integrator="rk4", dt=0.005, T=0.2)
+    (w,) = [w for w in traj.summary["warnings"] if w.startswith("free-flyer root")]
+    assert "normal = true" in w and "falls under gravity" in w
+    # it falls about as freely (4.9 cm in 0.1 s) until the coaxial wheels' lateral rows, which a
+    # roll of the base makes slightly different, leave B M⁻¹ Bᵀ ill-conditioned and the run stops
+    t, z = traj.t[-1], traj.q[-1, 2]
+    assert t >= 0.05 and z == pytest.approx(-0.5 * 9.81 * t ** 2, rel=0.01)
+
+
 # --- tiago_base ---------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def tiago():
