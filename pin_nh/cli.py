@@ -153,6 +153,8 @@ def cmd_run(args):
               f"{s['max_constraint_residual_after_start']:.3e}; wrote {files['trajectory']}")
         if traj.message:
             print(traj.message)
+        for n in traj.summary.get("notes", []):
+            print(f"note: {n}")
         for w in traj.summary.get("warnings", []):
             print(f"warning: {w}")
     return 0 if traj.status == "ok" else 1

@@ -116,37 +116,99 @@ class _Conditioning:
         return out
 
 
+def _unsupported_warnings(system):
+    """A free-flyer root whose rolling contacts have no normal row falls through the ground."""
+    robot = system.robot
+    if getattr(robot, "root_joint", "none") != "freeflyer" or not np.any(robot.model.gravity.linear):
+        return []
+    loose = [c.name for c in system.constraints if isinstance(c, RollingContact) and not c.normal]
+    if not loose:
+        return []
+    return [f"free-flyer root with rolling contacts without a normal row ({', '.join(loose)}): nothing holds "
+            "the robot up and it falls under gravity; give the contacts normal = true (the default for a "
+            "free-flyer root) or use a planar root"]
+
+
+def _joint_limit_warnings(model, traj):
+    """Joints with URDF position limits that the saved states leave (limits are not enforced)."""
+    out = []
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        if jm.nq != 1:
+            continue
+        i = jm.idx_q
+        if not (math.isfinite(lo[i]) and math.isfinite(hi[i]) and lo[i] < hi[i]):
+            continue
+        x = traj.q[:, i]
+        bad = np.flatnonzero((x < lo[i] - 1e-9) | (x > hi[i] + 1e-9))
+        if bad.size:
+            k = bad[0]
+            far = float(x[np.argmax(np.maximum(lo[i] - x, x - hi[i]))])
+            out.append(f"joint {model.names[j]!r} leaves its URDF limits [{lo[i]:.4g}, {hi[i]:.4g}] at t = "
+                       f"{traj.t[k]:.6g} (reaches {far:.4g}): pin_nh does not enforce joint limits")
+    return out
+
+
+def _initial_state_notes(stab, residual_given, escale):
+    """What happened to an initial velocity that violates the constraints."""
+    if not residual_given > 1e-12 * escale:
+        return []
+    ic = getattr(stab, "initial_correction", None) or {}
+    if ic:
+        return [f"the initial velocity violates the constraints (|B v0 + c| = {residual_given:.3g}): the "
+                f"velocity correction projected it at t0 (kinetic energy {ic['kinetic_energy_before']:.6g} -> "
+                f"{ic['kinetic_energy_after']:.6g}; impulse in counters.initial_correction)"]
+    how = {"baumgarte": "Baumgarte makes it decay like exp(-gamma t)",
+           "none": "without stabilization it is carried along"}.get(stab.name, "")
+    return [f"the initial velocity violates the constraints (|B v0 + c| = {residual_given:.3g}); {how}"]
+
+
 class _ContactHeight:
     """Largest |z| of the rolling contacts' geometric contact points over the saved states.
 
-    A rolling contact (Eq. 15) constrains velocities only: a wheel that lifts off or sinks
-    (a disk falling past flat, a free body falling) keeps "rolling" on its lowest point. The
-    run goes on, with a warning naming the wheel, the height and the time.
+    A rolling contact (Eq. 15) constrains velocities only: a wheel that starts off the plane
+    z = 0 rolls as on a ground at its own height, and one that lifts off or sinks later (a disk
+    falling past flat, a free body falling) keeps "rolling" on its lowest point. The run goes
+    on, with warnings naming the wheels, the heights and the times.
     """
 
     def __init__(self, system, tol=1e-6):
         self.contacts = [c for c in system.constraints if isinstance(c, RollingContact)]
         self.tol = tol
         self.worst = (0.0, None, None)     # (|z|, contact, t)
-        self.first = None                  # first (z, contact, t) off the ground
+        self.z0 = None                     # heights at the first call (the initial state)
+        self.first = None                  # first (change of z, contact, t) away from its start
 
     def add(self, system, t, q):
         if not self.contacts:
             return
-        for con, z in zip(self.contacts, system.contact_heights(t, q)):
-            if abs(z) > self.worst[0]:
-                self.worst = (abs(z), con.name, float(t))
-            if self.first is None and abs(z) > self.tol * max(1.0, con.radius):
-                self.first = (z, con.name, float(t))
+        z = system.contact_heights(t, q)
+        if self.z0 is None:
+            self.z0 = [float(x) for x in z]
+        for con, zi, z0 in zip(self.contacts, z, self.z0):
+            if abs(zi) > self.worst[0]:
+                self.worst = (abs(zi), con.name, float(t))
+            if self.first is None and abs(zi - z0) > self.tol * max(1.0, con.radius):
+                self.first = (zi - z0, con.name, float(t))
 
     def warnings(self):
-        if self.first is None:
-            return []
-        z, name, t = self.first
-        where = "below" if z < 0 else "above"
-        return [f"{name}: contact point {abs(z):.3g} m {where} the ground at t = {t:.6g} (largest "
-                f"{self.worst[0]:.3g} m at t = {self.worst[2]:.6g}); the rolling constraint acts on velocities "
-                "only, so the wheel is no longer on the ground (e.g. a disk fallen past flat)"]
+        out = []
+        off = [(con, z) for con, z in zip(self.contacts, self.z0 or ()) if abs(z) > self.tol * max(1.0, con.radius)]
+        if off:
+            which = ", ".join(f"{con.name} {abs(z):.3g} m {'below' if z < 0 else 'above'}" for con, z in off)
+            out.append(f"at the start the contact points are off the ground z = 0 ({which}): the rolling "
+                       "constraint acts on velocities, so the wheels roll as on a ground at their own height; "
+                       "to put them on z = 0 raise or lower the root (the [initial] root height of a free "
+                       "flyer; for a planar root, the root link's height in the URDF)")
+        if self.first is not None:
+            dz, name, t = self.first
+            out.append(f"{name}: contact point moved {abs(dz):.3g} m {'down' if dz < 0 else 'up'} from its "
+                       f"starting height by t = {t:.6g} (largest |z| {self.worst[0]:.3g} m at t = "
+                       f"{self.worst[2]:.6g}); the rolling constraint acts on velocities only, so the wheel is "
+                       "no longer on the ground (e.g. a disk fallen past flat, or a free-flyer root whose "
+                       "rolling contacts have no normal row)")
+        return out
 
 
 def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_correction", gamma=5.0,
@@ -210,6 +272,7 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
     system.select_rows(t0, q0)
     rank0 = system.rank
     kw = {"t_bound": t_end} if not integ.fixed_step else {}
+    residual_given = system.residual(float(t0), q0, v0)          # of (q0, v0) as given
     s = stab.init(system, State(float(t0), q0, v0, 0.0), dt, space, **kw)
     x = s.state
     rec = _Recorder(nsteps // save_every + 2 if integ.fixed_step else 1024, model.nq, model.nv)
@@ -292,7 +355,9 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
         "warnings": ([f"constraints admit only v = 0: rank {rank0} of B equals nv = {model.nv} at t0 "
                       "(no motion is compatible with the contacts, e.g. steering that violates Ackermann"
                       + ("; with c != 0 only the one velocity solving B v = -c" if system.rheonomic else "") + ")"]
-                     if system.m and rank0 == model.nv else []) + height.warnings(),
+                     if system.m and rank0 == model.nv else []) + _unsupported_warnings(system)
+                    + height.warnings() + _joint_limit_warnings(model, traj),
+        "notes": _initial_state_notes(stab, residual_given, escale),
         "constraint_rank_changes": system.rank_changes,
         "kernel": system.kernel_note,
         "integrator": integ.name,
@@ -311,7 +376,7 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
         "saved_states": len(traj),
         "max_constraint_residual": float(np.max(traj.constraint_residual)),
         "max_constraint_residual_after_start": float(np.max(res_after)),
-        "initial_constraint_residual": float(traj.constraint_residual[0]),
+        "initial_constraint_residual": residual_given,
         "H0": H0,
         "max_energy_error": float(np.max(traj.energy_error)),
         "counters": stab.counters(),

@@ -64,6 +64,61 @@ def test_velocity_correction_repairs_the_papers_initial_state(wheel, metric):
     assert ic["kinetic_energy_change"] == pytest.approx(-0.25, rel=1e-14)
 
 
+@pytest.mark.parametrize("stabilizer", ["velocity_correction", "baumgarte", "none"])
+def test_an_inconsistent_start_is_said_with_the_residual_as_given(wheel, stabilizer):
+    """summary["initial_constraint_residual"] is that of (q0, v0) as given, not of the saved
+    (corrected) first state, and a note says what became of it; a consistent start has none."""
+    traj = wheel.run(T=0.1, stabilizer=stabilizer)
+    s = traj.summary
+    assert s["initial_constraint_residual"] == pytest.approx(1.0)
+    (note,) = s["notes"]
+    assert note.startswith("the initial velocity violates the constraints (|B v0 + c| = 1)")
+    assert {"velocity_correction": "kinetic energy 0.5 -> 0.25", "baumgarte": "decay like exp(-gamma t)",
+            "none": "carried along"}[stabilizer] in note
+    if stabilizer == "velocity_correction":
+        assert traj.constraint_residual[0] <= 1e-15
+    consistent = simulate(wheel.system(), wheel.q0, rolling_wheel_consistent_velocity(), T=0.1, dt=0.01)
+    assert consistent.summary["notes"] == [] and consistent.summary["initial_constraint_residual"] <= 1e-15
+
+
+def test_joint_leaving_its_urdf_limits_is_warned(tmp_path):
+    """Joint limits are not enforced; a joint that leaves them is named with the time."""
+    urdf = (robots_dir() / "diff_drive" / "diff_drive.urdf").read_text()
+    i = urdf.index('<joint name="caster_swivel_joint" type="continuous">')
+    j = urdf.index("</joint>", i)
+    limited = (urdf[:i] + urdf[i:j].replace('type="continuous"', 'type="revolute"')
+               + '<limit lower="-0.02" upper="0.02" effort="1" velocity="1"/>' + urdf[j:])
+    (tmp_path / "limited.urdf").write_text(limited)
+    import tomllib
+    doc = tomllib.loads((robots_dir() / "diff_drive" / "diff_drive.toml").read_text())
+    doc["robot"] = {"urdf": str(tmp_path / "limited.urdf"), "root_joint": "planar"}
+    sc = load_scene(doc)
+    traj = sc.run(T=10.0)
+    swivel = traj.q[:, sc.robot.q_slice("caster_swivel_joint")][:, 0]
+    k = np.flatnonzero(np.abs(swivel) > 0.02)[0]
+    (w,) = [w for w in traj.summary["warnings"] if w.startswith("joint 'caster_swivel_joint'")]
+    assert f"leaves its URDF limits [-0.02, 0.02] at t = {traj.t[k]:.6g}" in w and "does not enforce" in w
+    assert get_scene("diff_drive").run(T=10.0).summary["warnings"] == []      # continuous: no limits
+
+
+def test_wheels_off_the_ground_at_the_start_are_all_named():
+    """A free-flyer root placed a radius up (the wheels' contact points 0.08 m above z = 0)
+    rolls as on a higher ground; the warning names every wheel and says how to put them on z = 0."""
+    ff = load_scene({**_doc("diff_drive"), "robot": {"builtin": "diff_drive", "root_joint": "freeflyer"},
+                     "initial": {"root": [0.0, 0.0, 0.08, 0.0, 0.0, 0.0]}})
+    traj = ff.run(T=0.5)
+    (w,) = traj.summary["warnings"]
+    assert w.startswith("at the start the contact points are off the ground z = 0 (rolling(wheel_left_joint) "
+                        "0.08 m above, rolling(wheel_right_joint) 0.08 m above, rolling(caster_wheel_joint) 0.08 m above)")
+    assert "[initial] root height" in w
+    assert np.abs(traj.q[:, 2] - 0.08).max() <= 1e-15           # it rolls at its own height
+
+
+def _doc(name):
+    import tomllib
+    return tomllib.loads((robots_dir() / name / f"{name}.toml").read_text())
+
+
 def test_initial_correction_metrics_differ_when_M_is_not_identity():
     """Mass metric: the least-kinetic-energy impulse, T drops by ½ dvᵀ M dv (Pythagoras in M);
     the Euclidean projection changes T by some other amount, possibly upwards."""
@@ -220,7 +275,7 @@ def test_disk_past_flat_is_reported():
     traj = simulate(sc.system(), sc.q0, np.zeros(5), T=2.0, dt=0.001, integrator="rk4")
     assert finite(traj)
     (warning,) = [w for w in traj.summary["warnings"] if w.startswith("rolling(spin): contact point")]
-    assert "below the ground at t = 0.4" in warning
+    assert "moved" in warning and "down from its starting height by t = 0.4" in warning
     assert traj.summary["max_contact_height"] > 0.1
     ok = get_scene("rolling_disk").run(T=1.0)             # the steady circle stays on the ground
     assert ok.summary["max_contact_height"] < 1e-12 and not ok.summary["warnings"]
