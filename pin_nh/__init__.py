@@ -19,13 +19,24 @@ from .integrators import State, make_integrator
 from .model import Robot
 from .scene import Scene, builtin_scenes, get_scene, load_scene
 from .simulate import simulate
-from .stabilizers import make_stabilizer
+from .stabilizers import (Baumgarte, EnergyRescaling, NoStabilization, VelocityCorrection,
+                          make_stabilizer)
 from .trajectory import Trajectory
 
 __version__ = "0.1.0"
 __all__ = [
-    "ConstrainedSystem", "ConstraintError", "InputError", "ModelError", "PinNhError", "Robot",
-    "RollingContact", "Scene", "SceneError", "SkateContact", "State", "Trajectory",
-    "VelocityConstraint", "builtin_scenes", "get_scene", "load_scene", "make_integrator",
-    "make_stabilizer", "simulate",
+    "Baumgarte", "ConstrainedSystem", "ConstraintError", "EnergyRescaling", "InputError", "ModelError",
+    "NoStabilization", "PinNhError", "Robot", "RollingContact", "Scene", "SceneError", "SkateContact",
+    "State", "Trajectory", "VelocityConstraint", "VelocityCorrection", "builtin_scenes", "get_scene",
+    "load_scene", "make_integrator", "make_stabilizer", "simulate",
 ]
+
+
+def __getattr__(name):
+    """``pin_nh.playback``, ``pin_nh.references``, ... without importing them first (playback
+    and the benchmark pull in meshcat, matplotlib and the peers only when used)."""
+    import importlib
+
+    if name in ("bench", "kernel", "peers", "playback", "plots", "references"):
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'pin_nh' has no attribute {name!r}")

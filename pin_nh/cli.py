@@ -10,6 +10,7 @@ import json
 import os
 import signal
 import sys
+import textwrap
 from pathlib import Path
 
 from .errors import InputError, PinNhError
@@ -85,10 +86,13 @@ def cmd_scenes(args):
         desc = ""
         try:
             import tomllib
-            desc = tomllib.loads(path.read_text()).get("description", "").split("\n")[0]
+            desc = " ".join(tomllib.loads(path.read_text()).get("description", "").split())
         except Exception:  # a broken built-in must not hide the others
             desc = "(unreadable scene file)"
-        print(f"{name:18s} {desc}")
+        lines = textwrap.wrap(desc, width=82) or [""]
+        print(f"{name:18s} {lines[0]}")
+        for line in lines[1:]:
+            print(f"{'':18s} {line}")
     return 0
 
 
@@ -135,9 +139,10 @@ def cmd_run(args):
         signal.signal(signal.SIGTERM, old)
     out = Path(args.out)
     files = traj.save(out)
+    pngs = []
     if args.plot:
         from .plots import plot_run
-        plot_run(traj, system, out, title=scene.name)
+        pngs = plot_run(traj, system, out, title=scene.name)
     if args.html:
         from .playback import write_playback
         report = write_playback(args.html, system, traj, fps=args.fps, geometry=args.html_geometry,
@@ -150,7 +155,8 @@ def cmd_run(args):
               f"{json.dumps(s['stabilizer_params'])} -> {traj.status}; {s['steps']} steps, "
               f"{s['rhs_evaluations']} rhs, {s['wall_time_s']:.3f} s "
               f"({'compiled kernel' if s['kernel'] == 'compiled' else 'Python path'}); max residual after start "
-              f"{s['max_constraint_residual_after_start']:.3e}; wrote {files['trajectory']}")
+              f"{s['max_constraint_residual_after_start']:.3e}; wrote {files['trajectory']}"
+              + "".join(f", {p.name}" for p in pngs))
         if traj.message:
             print(traj.message)
         for n in traj.summary.get("notes", []):
@@ -172,6 +178,9 @@ def main(argv=None):
             raise
         print(f"pin-nh: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:                     # `pin-nh scenes | head`: the reader left
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         print("pin-nh: interrupted", file=sys.stderr)
         return 1

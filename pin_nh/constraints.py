@@ -113,14 +113,20 @@ class RollingContact(Constraint):
 
     rows = 2
 
-    def __init__(self, robot, joint: str, radius: float, normal=None):
-        if isinstance(radius, bool) or not (isinstance(radius, (int, float)) and math.isfinite(radius) and radius > 0):
-            raise ModelError(f"rolling contact on {joint!r}: radius must be a positive number, got {radius!r}")
+    def __init__(self, robot, joint: str, radius=None, normal=None):
         self.joint = joint
-        self.radius = float(radius)
         self.jid = robot.joint_id(joint)
         jm = robot.model.joints[self.jid]
         self.axle = joint_axis(robot.model, self.jid)   # a revolute joint, or a clear error
+        if radius is None:
+            if getattr(robot, "urdf_path", None) is None:
+                raise ModelError(f"rolling contact on {joint!r}: give the radius (the robot has no URDF "
+                                 "whose collision cylinder would give it)")
+            from .model import wheel_radius_from_urdf
+            radius = wheel_radius_from_urdf(robot.urdf_path, joint, self.axle)
+        if isinstance(radius, bool) or not (isinstance(radius, (int, float)) and math.isfinite(radius) and radius > 0):
+            raise ModelError(f"rolling contact on {joint!r}: radius must be a positive number, got {radius!r}")
+        self.radius = float(radius)
         self.iv = jm.idx_v
         if normal is None:
             normal = getattr(robot, "root_joint", "none") == "freeflyer"
@@ -297,6 +303,9 @@ class VelocityConstraint(Constraint):
             raise ModelError(f"{name}: B has {B0.shape[1]} columns, expected {ncol}")
         self.rows = B0.shape[0]
         self._h = 1e-6
+
+    def describe(self) -> str:
+        return f"VelocityConstraint {self.name!r}"
 
     def _sel_q(self, q):
         return q if self.iq is None else q[self.iq]

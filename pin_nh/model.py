@@ -25,8 +25,18 @@ ROOT_JOINT_NAME = "root_joint"
 
 
 def robots_dir() -> Path:
-    """Folder of the robot descriptions shipped with pin_nh (``robots/`` in the source tree)."""
-    return Path(str(importlib.resources.files("pin_nh.robots")))
+    """Folder of the robot descriptions shipped with pin_nh (``robots/`` in the source tree).
+
+    Installed, they are the package ``pin_nh.robots``; imported straight from a source checkout
+    (``python`` started in the clone, which puts its ``pin_nh/`` first on the path) they are
+    the checkout's ``robots/``."""
+    try:
+        return Path(str(importlib.resources.files("pin_nh.robots")))
+    except ModuleNotFoundError:
+        here = Path(__file__).resolve().parent.parent / "robots"
+        if here.is_dir():
+            return here
+        raise
 
 
 @functools.lru_cache(maxsize=1)
@@ -77,6 +87,46 @@ def _root_joint_model(kind: str):
     if kind not in ROOT_JOINTS:
         raise ModelError(f"root_joint {did_you_mean(kind, ROOT_JOINTS)}")
     return {"none": None, "planar": pin.JointModelPlanar(), "freeflyer": pin.JointModelFreeFlyer()}[kind]
+
+
+def wheel_radius_from_urdf(urdf_path, joint, axle):
+    """Radius of the collision cylinder of the wheel link (the child of ``joint``) in the URDF.
+
+    pin_nh's wheel is centred on the joint origin with the joint axis ``axle`` (joint frame) as
+    its axle; a cylinder placed elsewhere, or about another axis, would give a wheel other than
+    the one drawn, so it is refused (give the radius explicitly if that is what you mean)."""
+    root = ET.parse(urdf_path).getroot()
+    child = None
+    for j in root.findall("joint"):   # top-level joints only (<transmission> also has <joint>)
+        if j.get("name") == joint:
+            c = j.find("child")
+            child = c.get("link") if c is not None else None
+    if child is None:
+        raise ModelError(f"rolling contact: joint {joint!r} not found in {urdf_path}")
+    radii = []
+    for link in root.iter("link"):
+        if link.get("name") != child:
+            continue
+        for col in link.iter("collision"):
+            cyl = col.find("geometry/cylinder")
+            if cyl is None or cyl.get("radius") is None:
+                continue
+            origin = col.find("origin")
+            xyz = [float(x) for x in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
+            rpy = [float(x) for x in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
+            axis = pin.rpy.rpyToMatrix(*rpy)[:, 2] if len(rpy) == 3 else None
+            if len(xyz) != 3 or axis is None or np.linalg.norm(xyz) > 1e-6 or abs(abs(axis @ axle) - 1.0) > 1e-6:
+                raise ModelError(
+                    f"rolling contact on {joint!r}: the collision cylinder of link {child!r} has origin xyz "
+                    f"{origin.get('xyz') if origin is not None else '0 0 0'} rpy "
+                    f"{origin.get('rpy') if origin is not None else '0 0 0'}, but the wheel is centred on the "
+                    f"joint origin with the joint axis {np.round(axle, 6).tolist()} as axle; move the joint "
+                    "to the wheel centre, or give radius = <metres> to use the joint as it is")
+            radii.append(float(cyl.get("radius")))
+    if not radii:
+        raise ModelError(f"rolling contact on {joint!r}: no radius given and link {child!r} has no "
+                         "collision cylinder to read it from; give radius = <metres>")
+    return max(radii)
 
 
 class Robot:

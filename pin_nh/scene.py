@@ -95,29 +95,6 @@ def _numbers(value, where, n=None):
     return out
 
 
-def wheel_radius_from_urdf(urdf_path, robot, joint):
-    """Radius of the collision cylinder of the wheel link (child of ``joint``) in the URDF."""
-    root = ET.parse(urdf_path).getroot()
-    child = None
-    for j in root.findall("joint"):   # top-level joints only (<transmission> also has <joint>)
-        if j.get("name") == joint:
-            c = j.find("child")
-            child = c.get("link") if c is not None else None
-    if child is None:
-        raise SceneError(f"rolling contact: joint {joint!r} not found in {urdf_path}")
-    radii = []
-    for link in root.iter("link"):
-        if link.get("name") == child:
-            for col in link.iter("collision"):
-                cyl = col.find("geometry/cylinder")
-                if cyl is not None and cyl.get("radius") is not None:
-                    radii.append(float(cyl.get("radius")))
-    if not radii:
-        raise SceneError(f"rolling contact on {joint!r}: no 'radius' given and link {child!r} has no "
-                         "collision cylinder to read it from; add radius = <metres>")
-    return max(radii)
-
-
 @dataclass
 class Scene:
     """A loaded scene: robot, constraints, applied forces, initial state, run settings."""
@@ -151,12 +128,19 @@ class Scene:
                         progress=progress, scene=self.name)
 
 
+def _initial_joint(robot, name, where):
+    """The joint named in [initial] q or v ("root" for the root joint)."""
+    key = ROOT_JOINT_NAME if name == "root" else name
+    if not robot.model.existJointName(key):
+        names = sorted("root" if n == ROOT_JOINT_NAME else n for n in robot.joint_names())
+        locked = f" ({name!r} is locked)" if name in robot.lock_joints else ""
+        raise SceneError(f"{where}: joint {did_you_mean(name, names)}{locked}")
+    return robot.model.joints[robot.model.getJointId(key)]
+
+
 def _joint_config(robot, name, value, where):
     """q entries for a joint given as angle/position (continuous joints: an angle)."""
-    try:
-        j = robot.model.joints[robot.joint_id(name)]
-    except ModelError as exc:
-        raise SceneError(f"{where}: {exc}") from exc
+    j = _initial_joint(robot, name, where)
     vals = _numbers(value, where)
     if j.nq == 2 and j.nv == 1 and len(vals) == 1:   # unbounded revolute: cos, sin
         return j, [math.cos(vals[0]), math.sin(vals[0])]
@@ -263,11 +247,7 @@ def load_scene(source, name=None) -> Scene:
         j, vals = _joint_config(robot, jn, val, f"[initial] q.{jn}")
         q0[j.idx_q:j.idx_q + j.nq] = vals
     for jn, val in vinit.items():
-        key = ROOT_JOINT_NAME if jn == "root" else jn
-        try:
-            j = model.joints[robot.joint_id(key)]
-        except ModelError as exc:
-            raise SceneError(f"[initial] v.{jn}: {exc}") from exc
+        j = _initial_joint(robot, jn, f"[initial] v.{jn}")
         v0[j.idx_v:j.idx_v + j.nv] = _numbers(val, f"[initial] v.{jn}", j.nv)
 
     constraints = []
@@ -286,10 +266,7 @@ def load_scene(source, name=None) -> Scene:
                 if "joint" not in con:
                     raise SceneError(f"[[contacts]] #{i + 1} (rolling) needs 'joint'")
                 r = con.get("radius")
-                if r is None:
-                    robot.joint_id(con["joint"])
-                    r = wheel_radius_from_urdf(robot.urdf_path, robot, con["joint"])
-                else:
+                if r is not None:
                     r = _number(r, f"[[contacts]] #{i + 1} radius", positive=True)
                 normal = con.get("normal")
                 if normal is not None and not isinstance(normal, bool):

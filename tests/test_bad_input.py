@@ -216,6 +216,33 @@ def test_api_unknown_names_list_valid_ones():
         Robot("builtin:rolling_wheel", lock_joints=["psi"])
 
 
+def test_api_radius_from_the_collision_cylinder_and_its_placement(tmp_path):
+    """Without a radius the wheel link's collision cylinder gives it (as in scene files); a
+    cylinder that is not centred on the joint, or not about its axis, is refused by name."""
+    robot = Robot("builtin:diff_drive", root_joint="planar")
+    assert RollingContact(robot, "wheel_left_joint").radius == 0.08
+    assert RollingContact(robot, "caster_wheel_joint").radius == 0.04
+    with pytest.raises(ModelError, match="give the radius"):
+        from conftest import tilted_wheel_model
+        RollingContact(tilted_wheel_model(), "wheel")
+    urdf = (robots_dir() / "diff_drive" / "diff_drive.urdf").read_text()
+    i = urdf.index('<link name="wheel_left_link">')
+    j = urdf.index("</link>", i)
+    block = urdf[i:j]
+    k = block.index("<collision>")
+    good = '<origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>'
+    for bad, words in (('<origin xyz="0 0.01 0" rpy="1.5707963267948966 0 0"/>', ["xyz 0 0.01 0", "joint origin"]),
+                       ('<origin xyz="0 0 0" rpy="0 0 0"/>', ["rpy 0 0 0", "axle"])):
+        shifted = block[:k] + block[k:].replace(good, bad, 1)
+        assert shifted != block
+        (tmp_path / "bad.urdf").write_text(urdf[:i] + shifted + urdf[j:])
+        r = Robot(str(tmp_path / "bad.urdf"), root_joint="planar")
+        with pytest.raises(ModelError) as exc:
+            RollingContact(r, "wheel_left_joint")
+        assert all(w in str(exc.value) for w in words + ["wheel_left_link", "radius"]), str(exc.value)
+        assert RollingContact(r, "wheel_left_joint", 0.08).radius == 0.08        # explicit: taken as given
+
+
 MESH_URDF = """<?xml version="1.0"?>
 <robot name="meshy">
   <link name="base">

@@ -82,7 +82,7 @@ def test_which_systems_use_the_kernel(monkeypatch):
     robot = scene.robot
     literal = VelocityConstraint(robot, lambda q, t: [[1.0, 0.0, 0.0, 0.0]])
     user = ConstrainedSystem(robot, [literal])
-    assert user.kernel is None and "not user" in user.kernel_note             # user B: Python, and why
+    assert user.kernel is None and "not VelocityConstraint 'user'" in user.kernel_note   # user B: Python, and why
     with pytest.raises(InputError, match="user"):
         ConstrainedSystem(robot, [literal], kernel="compiled")
     assert scene.system(kernel="python").kernel is None

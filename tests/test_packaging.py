@@ -35,3 +35,37 @@ def test_installed_wheel_runs_the_default_scene(wheel, tmp_path):
     res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert res.stdout.split() == ["ok", "11"]
+
+
+def test_source_checkout_imported_directly_finds_the_robots(tmp_path):
+    """``python`` started in a clone imports its ``pin_nh/`` (which has no ``robots``
+    subpackage) ahead of the installed one: the checkout's ``robots/`` is used then."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    code = ("import sys; sys.modules['pin_nh.robots'] = None\n"      # as if the subpackage were absent
+            "from pin_nh.model import robots_dir\n"
+            "import pin_nh\n"
+            "print(robots_dir())\n"
+            "print(pin_nh.get_scene('rolling_wheel').run(T=0.1).status)\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, check=True, timeout=120,
+                         capture_output=True, text=True).stdout.split()
+    assert out == [os.path.join(root, "robots"), "ok"]
+
+
+def test_submodules_and_stabilizers_are_reachable_from_the_package():
+    import pin_nh
+    assert callable(pin_nh.playback.write_playback) and callable(pin_nh.references.rolling_wheel)
+    assert pin_nh.EnergyRescaling.name == "energy" and pin_nh.VelocityCorrection.name == "velocity_correction"
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        pin_nh.nope
+
+
+def test_scenes_lists_every_description_whole(capsys):
+    import tomllib
+
+    from pin_nh.cli import main
+    from pin_nh.scene import builtin_scenes
+    assert main(["scenes"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    for name, path in builtin_scenes().items():
+        desc = " ".join(tomllib.loads(path.read_text())["description"].split())
+        assert f"{name} {desc}" in out
