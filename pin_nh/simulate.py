@@ -14,6 +14,7 @@ import sys
 import time
 
 import numpy as np
+import pinocchio as pin
 
 from .constraints import RollingContact
 from .errors import ConstraintError, InputError
@@ -116,10 +117,28 @@ class _Conditioning:
         return out
 
 
+def _translates(model):
+    """Whether some joint of the model can translate (prismatic, planar, free flyer, ...)."""
+    q = pin.neutral(model)
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        jd = jm.createData()
+        jm.calc(jd, q)
+        if np.any(np.asarray(jd.S)[:3]):
+            return True
+    return False
+
+
 def _unsupported_warnings(system):
-    """A free-flyer root whose rolling contacts have no normal row falls through the ground."""
+    """Contacts on a robot fixed to the world; a free-flyer root whose rolling contacts have no
+    normal row (it falls through the ground)."""
     robot = system.robot
-    if getattr(robot, "root_joint", "none") != "freeflyer" or not np.any(robot.model.gravity.linear):
+    root = getattr(robot, "root_joint", "none")
+    if root == "none" and system.constraints and not _translates(robot.model):
+        return ["the robot is fixed to the world (root_joint = 'none' and none of its joints translates): "
+                "its contacts can only hold it in place; a mobile robot needs root_joint = 'planar' or "
+                "'freeflyer'"]
+    if root != "freeflyer" or not np.any(robot.model.gravity.linear):
         return []
     loose = [c.name for c in system.constraints if isinstance(c, RollingContact) and not c.normal]
     if not loose:

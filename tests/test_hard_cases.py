@@ -114,6 +114,19 @@ def test_wheels_off_the_ground_at_the_start_are_all_named():
     assert np.abs(traj.q[:, 2] - 0.08).max() <= 1e-15           # it rolls at its own height
 
 
+def test_wheeled_robot_left_fixed_to_the_world_is_warned():
+    """root_joint defaults to "none" (the paper's wheel moves by its own prismatic joints); a
+    mobile robot loaded that way cannot go anywhere, and the run says so."""
+    doc = _doc("diff_drive")
+    doc["robot"] = {"builtin": "diff_drive"}                   # root_joint omitted
+    doc["initial"] = {}
+    traj = load_scene(doc).run(T=0.5)
+    (w,) = [w for w in traj.summary["warnings"] if w.startswith("the robot is fixed to the world")]
+    assert "root_joint = 'planar' or 'freeflyer'" in w
+    for name in ("rolling_wheel", "rolling_disk"):                # root none, moved by their joints
+        assert get_scene(name).run(T=0.1).summary["warnings"] == []
+
+
 def _doc(name):
     import tomllib
     return tomllib.loads((robots_dir() / name / f"{name}.toml").read_text())
