@@ -169,6 +169,18 @@ def _joint_limit_warnings(model, traj):
     return out
 
 
+def _rescaling_notes(stab, traj):
+    """Energy rescaling on a driven system: what its target is made of."""
+    if getattr(stab, "name", "") != "energy" or getattr(stab, "work", None) is not None:
+        return []
+    if not np.abs(traj.work).max() > 1e-9 * max(1.0, abs(float(traj.energy[0]))):   # conservative
+        return []
+    return ["energy rescaling to H0 + W on a driven system: W is integrated from the computed velocities, "
+            "so it carries their accumulated error and the trajectory can be less accurate than without "
+            "rescaling (13-15x on the paper's driven wheel; demos/energy_rescaling.md); H = H0 + W holds "
+            "to round-off either way"]
+
+
 def _initial_state_notes(stab, residual_given, escale):
     """What happened to an initial velocity that violates the constraints."""
     if not residual_given > 1e-12 * escale:
@@ -376,7 +388,7 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
                       + ("; with c != 0 only the one velocity solving B v = -c" if system.rheonomic else "") + ")"]
                      if system.m and rank0 == model.nv else []) + _unsupported_warnings(system)
                     + height.warnings() + _joint_limit_warnings(model, traj),
-        "notes": _initial_state_notes(stab, residual_given, escale),
+        "notes": _initial_state_notes(stab, residual_given, escale) + _rescaling_notes(stab, traj),
         "constraint_rank_changes": system.rank_changes,
         "kernel": system.kernel_note,
         "integrator": integ.name,

@@ -138,7 +138,10 @@ def test_energy_rescaling_on_the_free_wheel_is_no_worse(scene):
         err[energy] = np.abs(traj.q - exact).max()
         if energy:
             assert traj.energy_error.max() <= 1e-12
+            assert traj.summary["notes"] == []         # conservative: no caveat about the target
     assert err[True] <= err[False]
+    driven = scene.run(T=1.0, energy=True).summary["notes"]
+    assert [n for n in driven if n.startswith("energy rescaling to H0 + W on a driven system")]
 
 
 def test_cli_run_writes_the_documented_files(tmp_path):
