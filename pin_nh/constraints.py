@@ -107,8 +107,9 @@ class RollingContact(Constraint):
     holonomic condition z_p(q) = 0 (its drift has the same form, with ė_z = 0). A robot whose
     structure cannot move the wheel vertically (a planar root, the paper's wheel, the disk's
     contact-point coordinates) has it for free; a free-flyer root needs it, or nothing holds
-    the robot up. ``normal=None`` (the default) adds it when the robot's root joint is a
-    free flyer.
+    the robot up. ``normal=None`` (the default) adds it when the model has a free-flyer joint.
+    Like the paper's constraints it holds the velocity: the height itself drifts with the
+    integration error where the row's geometry changes (a leaning wheel), not on an upright one.
     """
 
     rows = 2
@@ -129,10 +130,11 @@ class RollingContact(Constraint):
         self.radius = float(radius)
         self.iv = jm.idx_v
         if normal is None:
-            normal = getattr(robot, "root_joint", "none") == "freeflyer"
-        if not isinstance(normal, bool):
+            from .model import has_free_flyer
+            normal = has_free_flyer(robot.model)
+        if not isinstance(normal, (bool, np.bool_)):
             raise ModelError(f"rolling contact on {joint!r}: normal must be true or false, got {normal!r}")
-        self.normal = normal
+        self.normal = bool(normal)
         self.rows = 3 if normal else 2
         self.name = f"rolling({joint})"
         self._geo = None

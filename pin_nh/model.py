@@ -89,12 +89,19 @@ def _root_joint_model(kind: str):
     return {"none": None, "planar": pin.JointModelPlanar(), "freeflyer": pin.JointModelFreeFlyer()}[kind]
 
 
+def has_free_flyer(model) -> bool:
+    """Whether a joint of the model is a free flyer (a root joint asked for, or a URDF's own
+    ``floating`` joint)."""
+    return any(model.joints[j].shortname() == "JointModelFreeFlyer" for j in range(1, model.njoints))
+
+
 def wheel_radius_from_urdf(urdf_path, joint, axle):
     """Radius of the collision cylinder of the wheel link (the child of ``joint``) in the URDF.
 
     pin_nh's wheel is centred on the joint origin with the joint axis ``axle`` (joint frame) as
-    its axle; a cylinder placed elsewhere, or about another axis, would give a wheel other than
-    the one drawn, so it is refused (give the radius explicitly if that is what you mean)."""
+    its axle, so only cylinders placed so count (the largest, if several); when every cylinder
+    of the link sits elsewhere or about another axis the radius is refused rather than read
+    for a wheel other than the one drawn (give it explicitly if that is what you mean)."""
     root = ET.parse(urdf_path).getroot()
     child = None
     for j in root.findall("joint"):   # top-level joints only (<transmission> also has <joint>)
@@ -103,7 +110,7 @@ def wheel_radius_from_urdf(urdf_path, joint, axle):
             child = c.get("link") if c is not None else None
     if child is None:
         raise ModelError(f"rolling contact: joint {joint!r} not found in {urdf_path}")
-    radii = []
+    radii, misplaced = [], []
     for link in root.iter("link"):
         if link.get("name") != child:
             continue
@@ -112,17 +119,20 @@ def wheel_radius_from_urdf(urdf_path, joint, axle):
             if cyl is None or cyl.get("radius") is None:
                 continue
             origin = col.find("origin")
-            xyz = [float(x) for x in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
-            rpy = [float(x) for x in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
-            axis = pin.rpy.rpyToMatrix(*rpy)[:, 2] if len(rpy) == 3 else None
-            if len(xyz) != 3 or axis is None or np.linalg.norm(xyz) > 1e-6 or abs(abs(axis @ axle) - 1.0) > 1e-6:
-                raise ModelError(
-                    f"rolling contact on {joint!r}: the collision cylinder of link {child!r} has origin xyz "
-                    f"{origin.get('xyz') if origin is not None else '0 0 0'} rpy "
-                    f"{origin.get('rpy') if origin is not None else '0 0 0'}, but the wheel is centred on the "
-                    f"joint origin with the joint axis {np.round(axle, 6).tolist()} as axle; move the joint "
-                    "to the wheel centre, or give radius = <metres> to use the joint as it is")
-            radii.append(float(cyl.get("radius")))
+            xyz_s = (origin.get("xyz") if origin is not None else None) or "0 0 0"
+            rpy_s = (origin.get("rpy") if origin is not None else None) or "0 0 0"
+            xyz, rpy = [float(x) for x in xyz_s.split()], [float(x) for x in rpy_s.split()]
+            if len(xyz) == 3 and len(rpy) == 3 and np.linalg.norm(xyz) <= 1e-6 and \
+                    abs(abs(pin.rpy.rpyToMatrix(*rpy)[:, 2] @ axle) - 1.0) <= 1e-6:
+                radii.append(float(cyl.get("radius")))
+            else:
+                misplaced.append(f"xyz {xyz_s} rpy {rpy_s}")
+    if not radii and misplaced:
+        raise ModelError(
+            f"rolling contact on {joint!r}: the collision cylinder of link {child!r} has origin "
+            f"{'; '.join(misplaced)}, but the wheel is centred on the joint origin with the joint axis "
+            f"{np.round(axle, 6).tolist()} as axle; move the joint to the wheel centre, or give "
+            "radius = <metres> to use the joint as it is")
     if not radii:
         raise ModelError(f"rolling contact on {joint!r}: no radius given and link {child!r} has no "
                          "collision cylinder to read it from; give radius = <metres>")

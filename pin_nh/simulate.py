@@ -16,9 +16,10 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from .constraints import RollingContact
+from .constraints import RollingContact, SkateContact
 from .errors import ConstraintError, InputError
 from .integrators import Space, State, make_integrator
+from .model import has_free_flyer
 from .stabilizers import make_stabilizer
 from .trajectory import Trajectory
 
@@ -130,22 +131,28 @@ def _translates(model):
 
 
 def _unsupported_warnings(system):
-    """Contacts on a robot fixed to the world; a free-flyer root whose rolling contacts have no
+    """Contacts on a robot fixed to the world; a free flyer held up by contacts that have no
     normal row (it falls through the ground)."""
     robot = system.robot
-    root = getattr(robot, "root_joint", "none")
-    if root == "none" and system.constraints and not _translates(robot.model):
+    model = robot.model
+    if getattr(robot, "root_joint", "none") == "none" and system.constraints and not _translates(model):
         return ["the robot is fixed to the world (root_joint = 'none' and none of its joints translates): "
                 "its contacts can only hold it in place; a mobile robot needs root_joint = 'planar' or "
                 "'freeflyer'"]
-    if root != "freeflyer" or not np.any(robot.model.gravity.linear):
+    if not system.constraints or not has_free_flyer(model) or not np.any(model.gravity.linear):
         return []
+    out = []
     loose = [c.name for c in system.constraints if isinstance(c, RollingContact) and not c.normal]
-    if not loose:
-        return []
-    return [f"free-flyer root with rolling contacts without a normal row ({', '.join(loose)}): nothing holds "
-            "the robot up and it falls under gravity; give the contacts normal = true (the default for a "
-            "free-flyer root) or use a planar root"]
+    if loose:
+        out.append(f"free-flyer joint with rolling contacts without a normal row ({', '.join(loose)}): they do "
+                   "not hold the robot up and it falls under gravity; give them normal = true (the default "
+                   "with a free flyer) or use a planar root")
+    skates = [c.name for c in system.constraints if isinstance(c, SkateContact)]
+    if skates:
+        out.append(f"free-flyer joint with skate contacts ({', '.join(skates)}): a skate constrains the "
+                   "sideways velocity only, not the height, so it does not hold the robot up; use a planar "
+                   "root for a sleigh")
+    return out
 
 
 def _joint_limit_warnings(model, traj):
@@ -181,18 +188,18 @@ def _rescaling_notes(stab, traj):
             "to round-off either way"]
 
 
-def _initial_state_notes(stab, residual_given, escale):
+def _initial_state_notes(stab, residual_given, vnorm):
     """What happened to an initial velocity that violates the constraints."""
-    if not residual_given > 1e-12 * escale:
+    if not residual_given > 1e-12 * (1.0 + vnorm):
         return []
     ic = getattr(stab, "initial_correction", None) or {}
     if ic:
         return [f"the initial velocity violates the constraints (|B v0 + c| = {residual_given:.3g}): the "
                 f"velocity correction projected it at t0 (kinetic energy {ic['kinetic_energy_before']:.6g} -> "
                 f"{ic['kinetic_energy_after']:.6g}; impulse in counters.initial_correction)"]
-    how = {"baumgarte": "Baumgarte makes it decay like exp(-gamma t)",
-           "none": "without stabilization it is carried along"}.get(stab.name, "")
-    return [f"the initial velocity violates the constraints (|B v0 + c| = {residual_given:.3g}); {how}"]
+    how = {"baumgarte": "; Baumgarte makes it decay like exp(-gamma t)",
+           "none": "; without stabilization it is carried along"}.get(getattr(stab, "name", ""), "")
+    return [f"the initial velocity violates the constraints (|B v0 + c| = {residual_given:.3g}){how}"]
 
 
 class _ContactHeight:
@@ -234,11 +241,14 @@ class _ContactHeight:
                        "flyer; for a planar root, the root link's height in the URDF)")
         if self.first is not None:
             dz, name, t = self.first
+            con = next(c for c in self.contacts if c.name == name)
+            why = ("its normal row holds the vertical velocity, not the height, which drifts with the "
+                   "integration error (a smaller dt or a higher order holds it closer) or as the wheel nears flat"
+                   if con.normal else "the rolling constraint acts on velocities only, so the wheel is no longer "
+                   "on the ground (e.g. a disk fallen past flat, or a free flyer without normal rows)")
             out.append(f"{name}: contact point moved {abs(dz):.3g} m {'down' if dz < 0 else 'up'} from its "
                        f"starting height by t = {t:.6g} (largest |z| {self.worst[0]:.3g} m at t = "
-                       f"{self.worst[2]:.6g}); the rolling constraint acts on velocities only, so the wheel is "
-                       "no longer on the ground (e.g. a disk fallen past flat, or a free-flyer root whose "
-                       "rolling contacts have no normal row)")
+                       f"{self.worst[2]:.6g}); {why}")
         return out
 
 
@@ -388,7 +398,7 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
                       + ("; with c != 0 only the one velocity solving B v = -c" if system.rheonomic else "") + ")"]
                      if system.m and rank0 == model.nv else []) + _unsupported_warnings(system)
                     + height.warnings() + _joint_limit_warnings(model, traj),
-        "notes": _initial_state_notes(stab, residual_given, escale) + _rescaling_notes(stab, traj),
+        "notes": _initial_state_notes(stab, residual_given, float(np.linalg.norm(v0))) + _rescaling_notes(stab, traj),
         "constraint_rank_changes": system.rank_changes,
         "kernel": system.kernel_note,
         "integrator": integ.name,

@@ -90,6 +90,54 @@ def test_rolling_drift_matches_finite_difference_on_a_tilted_turning_wheel(kerne
     assert np.abs(material - drift[:2]).max() > 1e-3
 
 
+def _tilted_fork_state(system, rng, rpy):
+    robot = system.robot
+    q = pin.neutral(robot.model)
+    q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(*rpy)).coeffs()
+    q[7] = 0.4                                           # wheel angle (RY: one coordinate)
+    pin.forwardKinematics(robot.model, robot.data, q)
+    q[2] -= system.constraints[0].point(robot.model, robot.data)[2]
+    return q, rng.normal(size=robot.nv)                  # any velocity: B v need not vanish
+
+
+@pytest.mark.parametrize("rpy", [(0.35, 0.2, 0.7), (0.0, 0.0, 1.1), (-0.6, 0.3, -2.0)],
+                         ids=["leaning", "upright", "leaning_other_way"])
+def test_rolling_rows_are_the_contact_points_velocity_and_the_normal_row_the_heights_rate(rng, kernel, rpy):
+    """Independently of the formulas of B: the rows times v are the velocity of the wheel's
+    material point at the contact point, along t₁, t₂ and e_z (finite difference of that
+    point carried by the wheel along q ⊕ s v), and the normal row is d/ds of the height of the
+    geometric contact point (the rim's lowest point), which moves over the wheel. The drift is
+    checked at the same states, where B v ≠ 0 (so the ṫᵢ terms count)."""
+    robot = tilted_wheel_model()
+    system = ConstrainedSystem(robot, [RollingContact(robot, "wheel", 0.3, normal=True)], kernel=kernel)
+    con, model = system.constraints[0], robot.model
+    data = model.createData()
+    for _ in range(3):
+        q, v = _tilted_fork_state(system, rng, rpy)
+        B = system.evaluate(0.0, q)[0].copy()
+        pin.forwardKinematics(model, data, q)
+        p = con.point(model, data)
+        local = data.oMi[con.jid].actInv(p)
+        a = data.oMi[con.jid].rotation @ con.axle
+        t2 = np.array([a[0], a[1], 0.0]) / math.hypot(a[0], a[1])
+        T = np.array([[t2[1], -t2[0], 0.0], t2, [0.0, 0.0, 1.0]])
+        eps = 1e-6
+
+        def material(s):
+            pin.forwardKinematics(model, data, pin.integrate(model, q, s * v))
+            return data.oMi[con.jid].act(local)
+
+        def height(s):
+            pin.forwardKinematics(model, data, pin.integrate(model, q, s * v))
+            return con.point(model, data)[2]
+
+        vp = (material(eps) - material(-eps)) / (2 * eps)
+        np.testing.assert_allclose(B @ v, T @ vp, rtol=1e-8, atol=1e-8)
+        assert B[2] @ v == pytest.approx((height(eps) - height(-eps)) / (2 * eps), rel=1e-7, abs=1e-8)
+        analytic, fd = _fd_check(system, 0.0, q, v)
+        np.testing.assert_allclose(analytic, fd, rtol=1e-7, atol=1e-7)
+
+
 def test_skate_drift_matches_finite_difference_with_a_tilted_blade(rng, kernel):
     robot = tilted_wheel_model()
     blade = robot.model.addFrame(pin.Frame("blade", 1, 0, pin.SE3(pin.rpy.rpyToMatrix(0.2, 0.1, 0.5),

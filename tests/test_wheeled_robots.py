@@ -196,12 +196,41 @@ def test_freeflyer_without_normal_rows_is_warned_and_falls():
     sc = freeflyer_diff_drive(normal=False)
     assert [c.rows for c in sc.constraints] == [2, 2, 2]
     traj = sc.run(integrator="rk4", dt=0.005, T=0.2)
-    (w,) = [w for w in traj.summary["warnings"] if w.startswith("free-flyer root")]
+    (w,) = [w for w in traj.summary["warnings"] if w.startswith("free-flyer joint with rolling contacts")]
     assert "normal = true" in w and "falls under gravity" in w
     # it falls about as freely (4.9 cm in 0.1 s) until the coaxial wheels' lateral rows, which a
     # roll of the base makes slightly different, leave B M⁻¹ Bᵀ ill-conditioned and the run stops
     t, z = traj.t[-1], traj.q[-1, 2]
     assert t >= 0.05 and z == pytest.approx(-0.5 * 9.81 * t ** 2, rel=0.01)
+
+
+def test_a_urdf_floating_joint_counts_as_a_free_flyer(tmp_path):
+    """A URDF with its own floating joint from a world link (no root_joint asked for) is a free
+    flyer too: its rolling contacts get the normal row and it stays on the ground."""
+    urdf = (robots_dir() / "diff_drive" / "diff_drive.urdf").read_text()
+    i = urdf.index("<link ")
+    urdf = (urdf[:i] + '<link name="world"/><joint name="float" type="floating"><parent link="world"/>'
+            '<child link="base_footprint"/></joint>\n  ' + urdf[i:])
+    (tmp_path / "floating.urdf").write_text(urdf)
+    doc = scene_doc("diff_drive")
+    doc["robot"] = {"urdf": str(tmp_path / "floating.urdf")}
+    doc["initial"] = {}
+    sc = load_scene(doc)
+    assert sc.robot.model.joints[1].shortname() == "JointModelFreeFlyer"
+    assert [c.rows for c in sc.constraints] == [3, 3, 3]
+    traj = sc.run(T=2.0)
+    check_run(traj, rows=9, rank=8)
+    assert traj.summary["warnings"] == [] and np.abs(traj.q[:, 2]).max() <= 1e-15
+
+
+def test_skates_on_a_free_flyer_are_warned():
+    doc = scene_doc("chaplygin_sleigh")
+    doc["robot"]["root_joint"] = "freeflyer"
+    doc["initial"].pop("root", None)
+    doc["initial"]["v"] = {}
+    traj = load_scene(doc).run(T=0.1)
+    (w,) = [w for w in traj.summary["warnings"] if w.startswith("free-flyer joint with skate contacts")]
+    assert "skate(blade)" in w and "planar root" in w
 
 
 # --- tiago_base ---------------------------------------------------------------------------
