@@ -90,6 +90,16 @@ class ConstrainedSystem:
         self._zero = np.zeros(self.nv)
         self._at = None              # what ``data`` holds: (q, t, with M) - see _positions
         self.correction_norm = None  # ‖ṽ - v‖₂ of the last projection
+        # rows that are d/dt of a condition on q (the normal rows of rolling contacts: the contact
+        # point's height); correct_positions holds those heights too
+        rolling = [con for con in self.constraints if isinstance(con, RollingContact)]
+        self._normal_of_rolling = np.array([con.normal for con in rolling], dtype=bool)
+        rows, i = [], 0
+        for con in self.constraints:
+            if isinstance(con, RollingContact) and con.normal:
+                rows.append(i + 2)                  # the third row: [t₁, t₂, e_z]
+            i += con.rows
+        self.holonomic_rows = np.array(rows, dtype=int)
         self.kernel, self.kernel_note = make_kernel(self, kernel)   # note: 'compiled' or why not
 
     # --- applied forces and energies ---------------------------------------------------
@@ -186,6 +196,38 @@ class ConstrainedSystem:
             return self.kernel.heights().tolist()
         pin.forwardKinematics(self.model, self.data, q)
         return [float(c.point(self.model, self.data)[2]) for c in self.constraints if isinstance(c, RollingContact)]
+
+    def holonomic_values(self, t, q):
+        """Heights of the contact points whose contacts have a normal row, at q."""
+        return np.asarray(self.contact_heights(t, q))[self._normal_of_rolling]
+
+    def correct_positions(self, t, q, target, metric="mass", tol=1e-14, iterations=3):
+        """Bring the heights h(q) of the contact points with a normal row back to ``target``.
+
+        The normal rows Bₙ are d/dt of those heights (the rim's lowest point: the envelope
+        theorem), i.e. their gradient in the tangent space of q, so this is the position-level
+        counterpart of Eq. 16: Gauss-Newton steps q ← q ⊕ (-N Bₙᵀ (Bₙ N Bₙᵀ)⁺ (h(q) - target)),
+        N = M⁻¹ (``metric="mass"``) or I, minimum-norm for redundant rows (four wheels on one
+        chassis), until max |h - target| <= tol. Returns (q, max |h - target| before); q itself
+        when nothing needed correcting.
+        """
+        dh = self.holonomic_values(t, q) - target
+        before = float(np.abs(dh).max()) if dh.size else 0.0
+        for _ in range(iterations):
+            if not dh.size or np.abs(dh).max() <= tol:
+                break
+            Bn = self.evaluate(t, q)[0][self.holonomic_rows]
+            if metric == "mass":
+                M = pin.crba(self.model, self.data, q)
+                M = np.triu(M) + np.triu(M, 1).T
+                W = np.linalg.solve(M, Bn.T)
+            else:
+                W = Bn.T
+            self._at = None
+            mu = np.linalg.lstsq(Bn @ W, dh, rcond=self.rank_rtol)[0]
+            q = pin.integrate(self.model, q, -(W @ mu))
+            dh = self.holonomic_values(t, q) - target
+        return q, before
 
     def mobility(self, t=None, q=None) -> int:
         """nv − rank(B): how many independent velocities the constraints leave (at (q, t) if

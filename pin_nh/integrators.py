@@ -122,6 +122,9 @@ class Integrator(abc.ABC):
     def set_velocity(self, s: IntegratorState, v) -> None:
         s.state.v = v
 
+    def set_position(self, s: IntegratorState, q) -> None:
+        s.state.q = q
+
     def final_step(self, s: IntegratorState, h: float, t_end: float) -> None:
         """One last, shorter step of size h that lands on t_end (T not a multiple of dt)."""
         h0 = s.h
@@ -345,6 +348,13 @@ class ScipyIntegrator(Integrator):
             y = solver.y.copy()
             y[:n] = 0.0
             self._modified(s, y)
+
+    def set_position(self, s, q):
+        s.extra["qb"] = np.array(q, dtype=float)       # re-based at q: u = 0
+        y = s.extra["solver"].y.copy()
+        y[:s.extra["n"]] = 0.0
+        self._modified(s, y)
+        s.state.q = s.extra["qb"].copy()
 
     def set_velocity(self, s, v):
         n = s.extra["n"]

@@ -9,7 +9,9 @@
   minimum-norm projection onto {B v + c = 0}. ``metric="mass"`` (the default) measures the
   correction with M: it is the impulse of least kinetic energy, the physical answer, and it
   does not depend on the units of the coordinates; ``metric="euclidean"`` is the paper's
-  Eq. 13 literally. They coincide when M ∝ I (the paper's wheel).
+  Eq. 13 literally. They coincide when M ∝ I (the paper's wheel). Rows that are d/dt of a
+  condition on q (a free flyer's normal contact rows) have that condition held as well, by the
+  same projection applied to q first.
 * :class:`EnergyRescaling` — Eq. 17b on top of the velocity correction, generalised to
   driven systems: the velocity is scaled so that H = H0 + W, W the work of the
   non-conservative forces integrated with the step (W = 0 recovers Eq. 5/17b). With c ≠ 0
@@ -87,21 +89,36 @@ class Baumgarte(NoStabilization):
 
 
 class VelocityCorrection(NoStabilization):
-    """Velocity correction, Eq. 14/16, after every integration step."""
+    """Velocity correction, Eq. 14/16, after every integration step.
+
+    Rows that are d/dt of a condition on q (the normal rows of rolling contacts, which keep a
+    free flyer's contact points on the ground) have that condition held too, when
+    ``hold_positions`` (the default): before the velocity projection, q is projected back to
+    the contact points' starting heights (:meth:`ConstrainedSystem.correct_positions`, the same
+    projection one level down), so the heights stay at round-off instead of drifting with the
+    integration error.
+    """
 
     name = "velocity_correction"
 
-    def __init__(self, integrator, metric="mass"):
+    def __init__(self, integrator, metric="mass", hold_positions=True):
         super().__init__(integrator)
         if metric not in METRICS:
             raise InputError(f"metric {did_you_mean(metric, METRICS)}")
         self.metric = metric
+        self.hold_positions = bool(hold_positions)
         self.corrections = 0
         self.max_correction = 0.0
+        self.position_corrections = 0
+        self.max_height_correction = 0.0
+        self._heights0 = None
         self.initial_correction = {}
 
     def params(self):
-        return {"metric": self.metric}
+        p = {"metric": self.metric}
+        if not self.hold_positions:
+            p["hold_positions"] = False
+        return p
 
     def init(self, system, state, h, space, **kw):
         self.system = system
@@ -122,10 +139,19 @@ class VelocityCorrection(NoStabilization):
             "kinetic_energy_after": T1,
             "kinetic_energy_change": T1 - T0,
         }
+        self._heights0 = (system.holonomic_values(x.t, x.q)
+                          if self.hold_positions and system.holonomic_rows.size else None)
         return self.integrator.init(self._fun(system), x, h, space, **kw)
 
     def _correct(self, s):
+        """The corrected velocity after a step (and q, when heights are held, corrected first)."""
         x = s.state
+        if self._heights0 is not None:
+            q, dh = self.system.correct_positions(x.t, x.q, self._heights0, self.metric)
+            if q is not x.q:
+                self.integrator.set_position(s, q)
+                self.position_corrections += 1
+                self.max_height_correction = max(self.max_height_correction, dh)
         v = self.system.project(x.t, x.q, x.v, self.metric)
         self.corrections += 1
         n = self.system.correction_norm
@@ -138,8 +164,12 @@ class VelocityCorrection(NoStabilization):
         self.integrator.set_velocity(s, self._correct(s))
 
     def counters(self):
-        return {"corrections": self.corrections, "max_velocity_correction": self.max_correction,
-                "initial_correction": self.initial_correction}
+        c = {"corrections": self.corrections, "max_velocity_correction": self.max_correction,
+             "initial_correction": self.initial_correction}
+        if self._heights0 is not None:
+            c.update(position_corrections=self.position_corrections,
+                     max_height_correction=self.max_height_correction)
+        return c
 
 
 class EnergyRescaling(VelocityCorrection):

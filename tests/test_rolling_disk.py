@@ -14,6 +14,7 @@ import pytest
 
 from pin_nh import cli, references
 from pin_nh.constraints import RollingContact
+from pin_nh.dynamics import ConstrainedSystem
 from pin_nh.errors import ConstraintError
 from pin_nh.model import robots_dir
 from pin_nh.scene import get_scene, load_scene
@@ -212,3 +213,82 @@ def test_scene_runs_from_cli(target, tmp_path):
     rc = cli.main(["run", target, "--T", "0.2", "--quiet", "--out", str(tmp_path)])
     assert rc == 0
     assert (tmp_path / "trajectory.npz").is_file()
+
+
+# --- the same coin as a free body: free-flyer root, rolling contact with its normal row -----
+def free_coin(carrier_mass, carrier_inertia, r=0.3, m=1.0):
+    """A thin coin on a free-flyer root: the root body is a small isotropic carrier at the
+    coin's centre (its axial rotation is then decoupled), the coin spins on it about y."""
+    from conftest import CodeRobot
+    model = pin.Model()
+    model.name = "free_coin"
+    root = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
+    model.appendBodyToJoint(root, pin.Inertia(carrier_mass, np.zeros(3), carrier_inertia * np.eye(3)),
+                            pin.SE3.Identity())
+    w = model.addJoint(root, pin.JointModelRY(), pin.SE3.Identity(), "spin")
+    model.appendBodyToJoint(w, pin.Inertia(m, np.zeros(3), np.diag([m * r * r / 4, m * r * r / 2, m * r * r / 4])),
+                            pin.SE3.Identity())
+    return CodeRobot(model, "freeflyer")
+
+
+def free_coin_state(lean, heading_rate, spin_rate, lean_rate=0.0, r=0.3):
+    """q, v of the free coin rolling at heading 0: centre r up the tilted axis, the material
+    contact point at rest, ω = ψ̇ e_z + φ̇ e_x (carrier) + θ̇ axle (coin)."""
+    R = pin.rpy.rpyToMatrix(lean, 0.0, 0.0)
+    ez, ey = np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])
+    w_carrier = heading_rate * ez + lean_rate * np.array([1.0, 0.0, 0.0])
+    v_centre = np.cross(w_carrier + spin_rate * R @ ey, r * R @ ez)
+    q = np.concatenate([r * R @ ez, pin.Quaternion(R).coeffs(), [0.0]])
+    return q, np.concatenate([R.T @ v_centre, R.T @ w_carrier, [spin_rate]])
+
+
+def coin_lean(q):
+    return np.array([math.asin((pin.Quaternion(x[3:7]).toRotationMatrix() @ [0.0, 1.0, 0.0])[2]) for x in q])
+
+
+def test_free_coin_converges_to_the_steady_circle_as_its_carrier_vanishes(kernel):
+    """Held up by the normal row alone (no joint keeps it on the ground), the free coin must
+    roll the steady circle of the reduced equations (references.rolling_disk_steady_circle):
+    lean constant and back at its start after one turn, up to the carrier, whose effect must
+    shrink in proportion to it."""
+    lean, W = 0.3, -1.0
+    ref = references.rolling_disk_steady_circle(0.3, lean, W)
+    q0, v0 = free_coin_state(lean, W, ref["spin_rate"])
+    period = 2 * math.pi / abs(W)
+    dev = []
+    for carrier in (1e-3, 1e-4):
+        robot = free_coin(carrier, 0.1 * carrier)
+        system = ConstrainedSystem(robot, [RollingContact(robot, "spin", 0.3)], kernel=kernel)
+        assert system.m == 3
+        traj = simulate(system, q0, v0, T=period, dt=1e-3, integrator="rk4", save_every=10)
+        assert traj.status == "ok" and traj.constraint_residual.max() <= 1e-14
+        assert traj.energy_error.max() <= 1e-11
+        z = [system.contact_heights(t, q)[0] for t, q in zip(traj.t, traj.q)]
+        assert np.abs(z).max() <= 1e-14
+        dev.append((np.abs(coin_lean(traj.q) - lean).max(), np.abs(traj.q[-1, :3] - q0[:3]).max()))
+    (lean_a, end_a), (lean_b, end_b) = dev
+    assert lean_b <= 1e-5 and end_b <= 1e-3
+    assert 8 < lean_a / lean_b < 12 and 8 < end_a / end_b < 12      # proportional to the carrier
+
+
+@pytest.mark.parametrize("integrator,free_drift", [("ab3", 1e-8), ("rk4", 1e-12)])
+def test_a_wobbling_free_coins_contact_height_is_held(kernel, integrator, free_drift):
+    """With a lean rate the contact geometry changes every step: the normal row alone lets the
+    height drift with the integration error; the velocity correction's position step (on by
+    default) holds it at round-off without changing the motion beyond that error."""
+    from pin_nh.stabilizers import VelocityCorrection
+    ref = references.rolling_disk_steady_circle(0.3, 0.3, -1.0)
+    q0, v0 = free_coin_state(0.3, -1.0, ref["spin_rate"], lean_rate=0.5)
+    robot = free_coin(1e-4, 1e-5)
+    system = ConstrainedSystem(robot, [RollingContact(robot, "spin", 0.3)], kernel=kernel)
+    out = {}
+    for hold in (True, False):
+        traj = simulate(system, q0, v0, T=3.0, dt=2e-3, integrator=integrator, save_every=5,
+                        stabilizer=lambda integ: VelocityCorrection(integ, hold_positions=hold))
+        assert traj.status == "ok"
+        z = np.abs([system.contact_heights(t, q)[0] for t, q in zip(traj.t, traj.q)]).max()
+        out[hold] = (z, coin_lean(traj.q), traj.summary["counters"])
+    assert out[True][0] <= 1e-14 < free_drift < out[False][0]
+    assert np.ptp(out[True][1]) > 0.1                                 # it does wobble
+    assert np.abs(out[True][1] - out[False][1]).max() <= 1e-5
+    assert out[True][2]["position_corrections"] > 0 and "position_corrections" not in out[False][2]
