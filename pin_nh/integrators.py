@@ -51,22 +51,42 @@ class State:
         return State(self.t, self.q.copy(), self.v.copy(), self.w)
 
 
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _se3_coefficients(th):
+    """(1 - cos θ)/θ², (θ - sin θ)/θ³ and sin(θ/2)/θ without cancellation (series below 1e-2,
+    where their next terms are below 3e-17)."""
+    if th < 1e-2:
+        t2 = th * th
+        return 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0, \
+            0.5 - t2 / 48.0 + t2 * t2 / 3840.0
+    h = math.sin(0.5 * th)
+    return 2.0 * h * h / (th * th), (th - math.sin(th)) / th ** 3, h / th
+
+
 class Space:
     """How configurations move: ``pin.integrate`` and the chart map of stage velocities.
 
-    Planar joints are moved by an SE(2) exponential of our own: Pinocchio 4.1's loses the
-    sideways part of a step when the turn per step is small (relative error ~1e-16/φ²; at
-    φ = 1e-8 rad the sideways displacement is lost altogether), which a wheeled base driving
-    almost straight hits at every step. Here (1 - cos φ)/φ = 2 sin²(φ/2)/φ has no cancellation.
+    Planar and free-flyer joints are moved by SE(2) and SE(3) exponentials of our own:
+    Pinocchio 4.1's lose the sideways part of a step when the turn per step is small (planar:
+    relative error ~1e-16/φ², and at φ = 1e-8 rad the sideways displacement is lost altogether;
+    free flyer: up to 1e-9 relative at turns of 1e-4..1e-3 rad), which a wheeled base driving
+    almost straight hits at every step. Here (1 - cos φ)/φ = 2 sin²(φ/2)/φ has no cancellation,
+    and the SE(3) coefficients switch to their series at small angles.
     """
 
     def __init__(self, model, vector_space: bool):
         self.model = model
         self.vector_space = vector_space
         self.planar = [(j.idx_q, j.idx_v) for j in model.joints[1:] if j.shortname() == "JointModelPlanar"]
+        self.free = [(j.idx_q, j.idx_v) for j in model.joints[1:] if j.shortname() == "JointModelFreeFlyer"]
 
     def advance(self, q, dq):
         out = pin.integrate(self.model, q, dq)
+        for iq, iv in self.free:
+            out[iq:iq + 7] = self._free_step(q[iq:iq + 7], dq[iv:iv + 6])
         if not self.planar:
             return out
         for iq, iv in self.planar:
@@ -83,11 +103,122 @@ class Space:
             out[iq:iq + 4] = (x + c * sx - s * sy, y + s * sx + c * sy, c2 / nrm, s2 / nrm)
         return out
 
+    @staticmethod
+    def _free_step(q, dq):
+        """q ∘ exp(v, ω) for a free flyer: p + R (v + b ω × v + c ω × (ω × v)), quat ⊗ exp(ω)."""
+        x, y, z, qx, qy, qz, qw = q.tolist()
+        vx, vy, vz, wx, wy, wz = dq.tolist()
+        th = math.sqrt(wx * wx + wy * wy + wz * wz)
+        b, c, s = _se3_coefficients(th)
+        cx, cy, cz = wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx            # ω × v
+        dx, dy, dz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx            # ω × (ω × v)
+        tx, ty, tz = vx + b * cx + c * dx, vy + b * cy + c * dy, vz + b * cz + c * dz
+        # R t with R from the unit quaternion (x, y, z, w): t + 2 w (u × t) + 2 u × (u × t)
+        ux, uy, uz = qy * tz - qz * ty, qz * tx - qx * tz, qx * ty - qy * tx
+        rx = tx + 2.0 * (qw * ux + qy * uz - qz * uy)
+        ry = ty + 2.0 * (qw * uy + qz * ux - qx * uz)
+        rz = tz + 2.0 * (qw * uz + qx * uy - qy * ux)
+        ex, ey, ez, ew = s * wx, s * wy, s * wz, math.cos(0.5 * th)
+        nx = qw * ex + qx * ew + qy * ez - qz * ey
+        ny = qw * ey - qx * ez + qy * ew + qz * ex
+        nz = qw * ez + qx * ey - qy * ex + qz * ew
+        nw = qw * ew - qx * ex - qy * ey - qz * ez
+        n = math.sqrt(nx * nx + ny * ny + nz * nz + nw * nw)
+        if nx * qx + ny * qy + nz * qz + nw * qw < 0.0:    # the input's hemisphere, as Pinocchio keeps it
+            n = -n
+        return (x + rx, y + ry, z + rz, nx / n, ny / n, nz / n, nw / n)
+
     def chart_velocity(self, q_base, q, v):
-        """u̇ for u = q ⊖ q_base given the velocity v at q (v itself on a vector space)."""
+        """u̇ for u = q ⊖ q_base given the velocity v at q (v itself on a vector space):
+        u̇ = J_r(u)⁻¹ v, ``pin.dDifference``, with the blocks of planar joints, and of free flyers
+        turning by less than 0.1 rad, of our own: Pinocchio 4.1's log and log Jacobian lose up to
+        5e-9 (SE(2)) and 1e-8 (SE(3)) of a stage velocity at turns of 1e-4..1e-2 rad, the same
+        cancellation as its exponentials."""
         if self.vector_space:
             return v
-        return pin.dDifference(self.model, q_base, q, pin.ArgumentPosition.ARG1) @ v
+        out = pin.dDifference(self.model, q_base, q, pin.ArgumentPosition.ARG1) @ v
+        for iq, iv in self.planar:
+            out[iv:iv + 3] = self._planar_chart_velocity(q_base[iq:iq + 4], q[iq:iq + 4], v[iv:iv + 3])
+        for iq, iv in self.free:
+            u = self._se3_log_small(q_base[iq:iq + 7], q[iq:iq + 7])
+            if u is not None:
+                out[iv:iv + 6] = self._se3_chart_velocity(u, v[iv:iv + 6])
+        return out
+
+    @staticmethod
+    def _se3_log_small(qb, q):
+        """log(q_b⁻¹ q) of two free-flyer configurations when it turns by less than 0.1 rad
+        (else None): φ from the relative quaternion, ρ = V(φ)⁻¹ R_bᵀ (p - p_b) by the series
+        V⁻¹ = I - ½ φ× + φ×²/12 - φ×⁴/720 + φ×⁶/30240 - φ×⁸/1209600 (next term below 3e-18;
+        Pinocchio 4.1's log6 cancels there)."""
+        bx, by, bz, bw = qb[3:7].tolist()
+        x, y, z, w = q[3:7].tolist()
+        # q_b⁻¹ ⊗ q, q_b⁻¹ = (-b, b_w)
+        rx = bw * x - bx * w - (by * z - bz * y)
+        ry = bw * y - by * w - (bz * x - bx * z)
+        rz = bw * z - bz * w - (bx * y - by * x)
+        rw = bw * w + bx * x + by * y + bz * z
+        if rw < 0.0:
+            rx, ry, rz, rw = -rx, -ry, -rz, -rw
+        sn = math.sqrt(rx * rx + ry * ry + rz * rz)
+        th = 2.0 * math.atan2(sn, rw)
+        if th >= 0.1:
+            return None
+        k = th / sn if sn > 0.0 else 2.0
+        phi = (k * rx, k * ry, k * rz)
+        # R_bᵀ d = d - 2 w_b (b × d) + 2 b × (b × d)  (rotation by the conjugate quaternion)
+        d = (q[0] - qb[0], q[1] - qb[1], q[2] - qb[2])
+        c = _cross((bx, by, bz), d)
+        cc = _cross((bx, by, bz), c)
+        p = tuple(d[i] - 2.0 * bw * c[i] + 2.0 * cc[i] for i in range(3))
+        t1 = _cross(phi, p)
+        t2 = _cross(phi, t1)
+        t4 = _cross(phi, _cross(phi, t2))
+        t6 = _cross(phi, _cross(phi, t4))
+        t8 = _cross(phi, _cross(phi, t6))
+        rho = [p[i] - 0.5 * t1[i] + t2[i] / 12.0 - t4[i] / 720.0 + t6[i] / 30240.0 - t8[i] / 1209600.0
+               for i in range(3)]
+        return rho, phi
+
+    # Bernoulli numbers B_n / n!: J_r(ξ)⁻¹ = Σ B_n/n! (-ad_ξ)ⁿ = I + ½ ad_ξ + ad_ξ²/12 - ad_ξ⁴/720 + ...
+    _JR_INV = (0.5, 1.0 / 12.0, 0.0, -1.0 / 720.0, 0.0, 1.0 / 30240.0, 0.0, -1.0 / 1209600.0, 0.0,
+               1.0 / 47900160.0)
+
+    @classmethod
+    def _se3_chart_velocity(cls, u, v):
+        """J_r(u)⁻¹ v on SE(3) by its series in ad_u (ad_(ρ, φ) (a, b) = (φ × a + ρ × b, φ × b)),
+        for the turns |φ| < 0.1 where Pinocchio 4.1's Jlog6 loses up to 1e-8 of it (at 1e-3) and
+        the first term left out is below 1e-18."""
+        rho, phi = u
+        a, b = tuple(v[:3].tolist()), tuple(v[3:].tolist())
+        out = list(a + b)
+        for coef in cls._JR_INV:
+            pa, pr, pb = _cross(phi, a), _cross(rho, b), _cross(phi, b)
+            a, b = (pa[0] + pr[0], pa[1] + pr[1], pa[2] + pr[2]), pb
+            if coef:
+                for i in range(3):
+                    out[i] += coef * a[i]
+                    out[i + 3] += coef * b[i]
+        return np.array(out)
+
+    @staticmethod
+    def _planar_chart_velocity(qb, q, v):
+        """J_r(u)⁻¹ v on SE(2) for u = (ρ, θ) = log(q_b⁻¹ q). With a = sin θ/θ, b = (1 - cos θ)/θ:
+        exp(u) = (R(θ), V ρ), V = [[a, -b], [b, a]], and J_r = [[a, b, c₁], [-b, a, c₂], [0, 0, 1]],
+        c₁ = ρ₁ (θ - sin θ)/θ² - ρ₂ (1 - cos θ)/θ², c₂ = ρ₁ (1 - cos θ)/θ² + ρ₂ (θ - sin θ)/θ²."""
+        xb, yb, cb, sb = qb.tolist()
+        x, y, c, s = q.tolist()
+        th = math.atan2(cb * s - sb * c, cb * c + sb * s)
+        px, py = cb * (x - xb) + sb * (y - yb), cb * (y - yb) - sb * (x - xb)
+        k2, k3, _ = _se3_coefficients(abs(th))             # (1 - cos θ)/θ², (θ - sin θ)/θ³
+        a, b = 1.0 - th * th * k3, th * k2
+        d = a * a + b * b
+        r1, r2 = (a * px + b * py) / d, (a * py - b * px) / d     # ρ = V⁻¹ p
+        c1, c2 = th * k3 * r1 - k2 * r2, k2 * r1 + th * k3 * r2
+        v1, v2, w = v.tolist()
+        # [[a, b], [-b, a]]⁻¹ = [[a, -b], [b, a]] / d, then the last column
+        e1, e2 = v1 - c1 * w, v2 - c2 * w
+        return np.array([(a * e1 - b * e2) / d, (b * e1 + a * e2) / d, w])
 
 
 @dataclass

@@ -43,6 +43,85 @@ def test_planar_step_keeps_the_sideways_displacement_of_small_turns(phi):
         np.testing.assert_allclose(out, pin.integrate(model, q, np.array([vx, vy, phi, 0.25])), atol=1e-15)
 
 
+@pytest.mark.parametrize("th", [2.0, 0.3, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 1e-6, 1e-9, 0.0])
+def test_free_flyer_step_keeps_the_sideways_displacement_of_small_turns(th):
+    """q ∘ exp(v, ω) for a free flyer turning about a tilted axis, against the closed form
+    p + R (v + b ω × v + c ω × (ω × v)) with b, c evaluated in exact rational arithmetic of
+    their series (Pinocchio 4.1's exp6 is up to 1e-9 off in the sideways part at 1e-4..1e-3)."""
+    from fractions import Fraction
+    model = pin.Model()
+    model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
+    space = Space(model, vector_space=False)
+    R0 = pin.rpy.rpyToMatrix(0.3, -0.2, 1.1)
+    q = np.concatenate([[0.0, 0.0, 0.0], pin.Quaternion(R0).coeffs()])   # displacement = position: no round-off of p
+    axis = np.array([0.2, -0.3, 0.9]) / np.linalg.norm([0.2, -0.3, 0.9])
+    w, v = th * axis, np.array([1e-3, 2e-4, -1e-4])
+    out = space.advance(q, np.concatenate([v, w]))
+    t2 = Fraction(th) ** 2
+    series = lambda k0, terms: float(sum(Fraction((-1) ** i, math.factorial(k0 + 2 * i)) * t2 ** i   # noqa: E731
+                                         for i in range(terms)))
+    b, c = series(2, 12), series(3, 12)                     # (1 - cos θ)/θ², (θ - sin θ)/θ³
+    disp = R0 @ (v + b * np.cross(w, v) + c * np.cross(w, np.cross(w, v)))
+    np.testing.assert_allclose(out[:3], disp, rtol=5e-15, atol=1e-22)
+    R = pin.Quaternion(out[3:]).toRotationMatrix()
+    np.testing.assert_allclose(R, R0 @ pin.exp3(w), atol=1e-15)
+    assert abs(np.linalg.norm(out[3:]) - 1.0) <= 1e-15 and out[3:] @ q[3:] > 0
+    # the same placement as pin.integrate wherever that one is accurate
+    if th >= 0.3 or th <= 1e-6:
+        assert np.abs(pin.difference(model, out, pin.integrate(model, q, np.concatenate([v, w])))).max() <= 1e-15
+
+
+@pytest.mark.parametrize("th", [1.5, 0.2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 1e-6, 1e-9, 0.0])
+def test_planar_chart_velocity_is_the_inverse_right_jacobian(th):
+    """u̇ = J_r(u)⁻¹ v on SE(2), checked through its definition: the chart velocity w of
+    u = log(q_b⁻¹ q) must satisfy J_r(u) w = v, with J_r written out from the series of
+    exp (exact rational coefficients), so neither side uses Pinocchio's log."""
+    from fractions import Fraction
+    model = planar_model()
+    space = Space(model, vector_space=False)
+    yb = 0.7
+    qb = np.array([0.2, -0.1, math.cos(yb), math.sin(yb), 0.3])
+    u = np.array([0.3, -0.05, th, 0.1])
+    q = space.advance(qb, u)
+    v = np.array([1.0, 0.1, 0.3, -0.4])
+    w = space.chart_velocity(qb, q, v)
+    t2 = Fraction(th) ** 2
+    series = lambda k0: float(sum(Fraction((-1) ** i, math.factorial(k0 + 2 * i)) * t2 ** i for i in range(12)))  # noqa: E731
+    a, k2, k3 = series(1), series(2), series(3)     # sin θ/θ, (1 - cos θ)/θ², (θ - sin θ)/θ³
+    b, r1, r2 = th * k2, u[0], u[1]
+    c1, c2 = th * k3 * r1 - k2 * r2, k2 * r1 + th * k3 * r2
+    Jr = np.array([[a, b, c1], [-b, a, c2], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(Jr @ w[:3], v[:3], rtol=0, atol=3e-16)
+    assert w[3] == v[3]
+    if th >= 0.2:                          # Pinocchio's agrees where it is accurate
+        np.testing.assert_allclose(w, pin.dDifference(model, qb, q, pin.ArgumentPosition.ARG1) @ v, atol=1e-15)
+
+
+@pytest.mark.parametrize("th", [0.3, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 1e-6, 0.0])
+def test_free_flyer_chart_velocity_is_the_inverse_right_jacobian(th):
+    """The same on SE(3): J_r(u) w = v with J_r = Σ (-ad_u)ⁿ/(n+1)! summed as 6x6 matrices
+    (Pinocchio 4.1's Jlog6 is up to 1e-8 off at turns of 1e-4..1e-2 rad)."""
+    model = pin.Model()
+    model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
+    space = Space(model, vector_space=False)
+    qb = np.concatenate([[0.2, -0.1, 0.4], pin.Quaternion(pin.rpy.rpyToMatrix(0.3, -0.2, 1.1)).coeffs()])
+    axis = np.array([0.2, -0.3, 0.9]) / np.linalg.norm([0.2, -0.3, 0.9])
+    u = np.concatenate([[0.3, -0.05, 0.1], th * axis])
+    q = space.advance(qb, u)
+    v = np.array([1.0, 0.1, 0.3, -0.4, 0.2, 0.5])
+    w = space.chart_velocity(qb, q, v)
+    ad = np.zeros((6, 6))
+    ad[:3, :3] = ad[3:, 3:] = pin.skew(u[3:])
+    ad[:3, 3:] = pin.skew(u[:3])
+    Jr, term = np.zeros((6, 6)), np.eye(6)
+    for n in range(25):
+        Jr += term / math.factorial(n + 1)
+        term = term @ -ad
+    np.testing.assert_allclose(Jr @ w, v, rtol=0, atol=1e-15)
+    if th >= 0.3 or th <= 1e-6:
+        np.testing.assert_allclose(w, pin.dDifference(model, qb, q, pin.ArgumentPosition.ARG1) @ v, atol=1e-15)
+
+
 def test_unknown_integrator_lists_the_valid_ones():
     with pytest.raises(InputError, match="rk4"):
         make_integrator("rk5")

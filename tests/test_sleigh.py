@@ -128,3 +128,19 @@ def test_scene_runs_from_cli(target, tmp_path):
     rc = cli.main(["run", target, "--T", "0.2", "--quiet", "--out", str(tmp_path)])
     assert rc == 0
     assert (tmp_path / "trajectory.npz").is_file()
+
+
+def test_rk4_keeps_order_four_in_q_down_to_fine_steps(scene, initial):
+    """Pinocchio 4.1's SE(2) log Jacobian loses up to 5e-9 of a stage velocity at turns of
+    1e-4..1e-2 rad per stage, which once put a floor of 2.9e-10 under the configuration error
+    from dt = 0.002 on; with the chart map of our own the q error keeps falling at order 4."""
+    p, b = initial
+    errs = []
+    hs = (0.005, 0.0025, 0.00125)
+    for h in hs:
+        tr = scene.run(integrator="rk4", dt=h, T=10.0, save_every=int(round(0.5 / h)))
+        q_e, _ = references.chaplygin_sleigh(tr.t, root_offset=b, **p)
+        errs.append(np.abs(tr.q - q_e).max())
+    order = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all((order > 3.7) & (order < 4.3)), (errs, order)
+    assert errs[-1] < 1e-11

@@ -181,9 +181,8 @@ def test_freeflyer_diff_drive_rolls_like_the_planar_one_and_carries_its_weight(k
     yaw_ff = 2 * np.arctan2(q[:, 5], q[:, 6])
     assert yaw(planar)[-1] > 0.05
     np.testing.assert_allclose(yaw_ff, yaw(planar), atol=1e-12)
-    # Pinocchio's SE(3) exponential loses ~1e-16/θ² of a step's sideways part at small turns,
-    # which the planar root's exponential of our own does not (see integrators.Space)
-    np.testing.assert_allclose(q[:, :2], planar.q[:, :2], atol=1e-9)
+    # two groups, two charts (SE(3) and SE(2) exponentials and log Jacobians): the same motion
+    np.testing.assert_allclose(q[:, :2], planar.q[:, :2], atol=1e-13)
     np.testing.assert_allclose(q[:, 7:], planar.q[:, 4:], atol=1e-12)
     assert ff.energy_error.max() <= 1e-12
     lam = system.multipliers(ff.t[-1], ff.q[-1], ff.v[-1])
