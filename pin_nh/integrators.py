@@ -192,6 +192,7 @@ class Space:
         rho, phi = u
         a, b = tuple(v[:3].tolist()), tuple(v[3:].tolist())
         out = list(a + b)
+        small = 1e-17 * (1.0 + max(map(abs, out)))
         for coef in cls._JR_INV:
             pa, pr, pb = _cross(phi, a), _cross(rho, b), _cross(phi, b)
             a, b = (pa[0] + pr[0], pa[1] + pr[1], pa[2] + pr[2]), pb
@@ -199,6 +200,8 @@ class Space:
                 for i in range(3):
                     out[i] += coef * a[i]
                     out[i + 3] += coef * b[i]
+            if max(map(abs, a + b)) <= small:      # the rest is smaller still (coefficients ≤ 1/12)
+                break
         return np.array(out)
 
     @staticmethod
@@ -467,8 +470,16 @@ class ScipyIntegrator(Integrator):
         if hasattr(solver, "sol"):
             solver.sol = None
 
+    # scipy's finite-difference Jacobian (Radau, BDF) multiplies a column's step by 10 each time
+    # f does not change along it, with no bound: a wheel angle, on which nothing depends, then
+    # reaches an infinite step after ~300 Jacobians. Capped here (relative to the column's scale).
+    JAC_FACTOR_MAX = 1e-2
+
     def step(self, s):
         solver, n = s.extra["solver"], s.extra["n"]
+        factor = getattr(solver, "jac_factor", None)
+        if factor is not None:
+            np.minimum(factor, self.JAC_FACTOR_MAX, out=factor)
         msg = solver.step()
         if solver.status == "failed":
             raise FloatingPointError(f"{self.name} failed at t = {solver.t:.6g}: {msg}")

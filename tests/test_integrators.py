@@ -143,3 +143,16 @@ def test_rhs_and_projection_return_arrays_that_later_calls_leave_alone():
     kept = v1.copy()
     system.project(0.0, q, 3 * v)
     np.testing.assert_array_equal(v1, kept)
+
+
+def test_radau_keeps_going_when_a_coordinate_does_not_enter_the_dynamics():
+    """The diff drive's wheel angles enter nothing: scipy's finite-difference Jacobian grew
+    their step tenfold per Jacobian without bound until it was infinite (the run stopped at
+    t = 18.6 with NaN). With the step capped the run finishes and agrees with RK4."""
+    from pin_nh import get_scene
+    sc = get_scene("diff_drive")
+    radau = sc.run(integrator="scipy:Radau", dt=0.05, T=60.0)
+    assert radau.status == "ok", radau.message
+    rk4 = sc.run(integrator="rk4", dt=0.005, T=60.0, save_every=1000)
+    np.testing.assert_allclose(radau.q[-1, :4], rk4.q[-1, :4], atol=1e-5)
+    assert radau.constraint_residual.max() <= 1e-13
