@@ -225,7 +225,10 @@ class ConstrainedSystem:
                 W = Bn.T
             self._at = None
             mu = np.linalg.lstsq(Bn @ W, dh, rcond=self.rank_rtol)[0]
-            q = pin.integrate(self.model, q, -(W @ mu))
+            step = W @ mu
+            if not np.any(step):                 # the heights cannot move (e.g. a planar root)
+                break
+            q = pin.integrate(self.model, q, -step)
             dh = self.holonomic_values(t, q) - target
         return q, before
 

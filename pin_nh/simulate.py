@@ -189,17 +189,25 @@ def _rescaling_notes(stab, traj):
 
 
 def _initial_state_notes(stab, residual_given, vnorm):
-    """What happened to an initial velocity that violates the constraints."""
-    if not residual_given > 1e-12 * (1.0 + vnorm):
-        return []
+    """What happened to an initial state off the constraints (a configuration off the ground, a
+    velocity that violates them)."""
     ic = getattr(stab, "initial_correction", None) or {}
+    notes = []
+    if "heights_before" in ic:
+        zmax = max(map(abs, ic["heights_before"]))
+        notes.append(f"the initial configuration has contact points off the ground (largest |z| = {zmax:.3g} m): "
+                     + (f"the velocity correction moved q onto z = 0 (|dq| = {ic['configuration_change_norm']:.3g})"
+                        if "configuration_change_norm" in ic else
+                        "no motion of the robot reaches z = 0, so their starting heights are held"))
+    if not residual_given > 1e-12 * (1.0 + vnorm):
+        return notes
     if ic:
-        return [f"the initial velocity violates the constraints (|B v0 + c| = {residual_given:.3g}): the "
-                f"velocity correction projected it at t0 (kinetic energy {ic['kinetic_energy_before']:.6g} -> "
-                f"{ic['kinetic_energy_after']:.6g}; impulse in counters.initial_correction)"]
+        return notes + [f"the initial velocity violates the constraints (|B v0 + c| = {residual_given:.3g}): the "
+                        f"velocity correction projected it at t0 (kinetic energy {ic['kinetic_energy_before']:.6g} -> "
+                        f"{ic['kinetic_energy_after']:.6g}; impulse in counters.initial_correction)"]
     how = {"baumgarte": "; Baumgarte makes it decay like exp(-gamma t)",
            "none": "; without stabilization it is carried along"}.get(getattr(stab, "name", ""), "")
-    return [f"the initial velocity violates the constraints (|B v0 + c| = {residual_given:.3g}){how}"]
+    return notes + [f"the initial velocity violates the constraints (|B v0 + c| = {residual_given:.3g}){how}"]
 
 
 class _ContactHeight:

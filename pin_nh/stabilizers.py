@@ -30,6 +30,7 @@ import math
 import numbers
 
 import numpy as np
+import pinocchio as pin
 
 from .errors import InputError, did_you_mean
 
@@ -94,9 +95,11 @@ class VelocityCorrection(NoStabilization):
     Rows that are d/dt of a condition on q (the normal rows of rolling contacts, which keep a
     free flyer's contact points on the ground) have that condition held too, when
     ``hold_positions`` (the default): before the velocity projection, q is projected back to
-    the contact points' starting heights (:meth:`ConstrainedSystem.correct_positions`, the same
-    projection one level down), so the heights stay at round-off instead of drifting with the
-    integration error.
+    the ground (:meth:`ConstrainedSystem.correct_positions`, the same projection one level
+    down), so the heights stay at round-off instead of drifting with the integration error. An
+    initial configuration off the ground is projected onto it once at the start, as an
+    inconsistent initial velocity is; if no motion of the robot reaches the ground, the
+    starting heights are held instead.
     """
 
     name = "velocity_correction"
@@ -123,6 +126,7 @@ class VelocityCorrection(NoStabilization):
     def init(self, system, state, h, space, **kw):
         self.system = system
         x = state.copy()
+        heights = self._initial_heights(system, x)
         res0 = system.residual(x.t, x.q, x.v)
         T0 = system.kinetic_energy(x.q, x.v)
         v = system.project(x.t, x.q, x.v, self.metric)
@@ -138,10 +142,31 @@ class VelocityCorrection(NoStabilization):
             "kinetic_energy_before": T0,
             "kinetic_energy_after": T1,
             "kinetic_energy_change": T1 - T0,
+            **heights,
         }
-        self._heights0 = (system.holonomic_values(x.t, x.q)
-                          if self.hold_positions and system.holonomic_rows.size else None)
         return self.integrator.init(self._fun(system), x, h, space, **kw)
+
+    def _initial_heights(self, system, x):
+        """Where the contact points with a normal row are held: on the ground z = 0, q0 being
+        projected there first when it is not (as v0 is onto the velocity constraints); or, when
+        no motion of the robot brings them there, at their starting heights. Sets x.q."""
+        self._heights0 = None
+        if not (self.hold_positions and system.holonomic_rows.size):
+            return {}
+        z0 = system.holonomic_values(x.t, x.q)
+        ground = np.zeros_like(z0)
+        if np.abs(z0).max() <= 1e-14:
+            self._heights0 = ground
+            return {}
+        q, _ = system.correct_positions(x.t, x.q, ground, self.metric, iterations=30)
+        out = {"heights_before": z0.tolist()}
+        if np.abs(system.holonomic_values(x.t, q)).max() <= 1e-12:
+            out["configuration_change_norm"] = float(np.linalg.norm(pin.difference(system.model, x.q, q)))
+            x.q = q
+            self._heights0 = ground
+        else:
+            self._heights0 = z0
+        return out
 
     def _correct(self, s):
         """The corrected velocity after a step (and q, when heights are held, corrected first)."""

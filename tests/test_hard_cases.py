@@ -101,17 +101,42 @@ def test_joint_leaving_its_urdf_limits_is_warned(tmp_path):
     assert get_scene("diff_drive").run(T=10.0).summary["warnings"] == []      # continuous: no limits
 
 
-def test_wheels_off_the_ground_at_the_start_are_all_named():
-    """A free-flyer root placed a radius up (the wheels' contact points 0.08 m above z = 0)
-    rolls as on a higher ground; the warning names every wheel and says how to put them on z = 0."""
-    ff = load_scene({**_doc("diff_drive"), "robot": {"builtin": "diff_drive", "root_joint": "freeflyer"},
-                     "initial": {"root": [0.0, 0.0, 0.08, 0.0, 0.0, 0.0]}})
-    traj = ff.run(T=0.5)
+def test_wheels_off_the_ground_at_the_start_are_all_named(tmp_path):
+    """A planar root holds its height: wheels that the URDF puts off z = 0 roll as on a ground
+    at their own height, and the warning names every one and says how to put them on z = 0."""
+    urdf = (robots_dir() / "diff_drive" / "diff_drive.urdf").read_text()
+    for joint in ("wheel_left_joint", "wheel_right_joint", "caster_swivel_joint"):
+        i = urdf.index(f'<joint name="{joint}"')
+        j = urdf.index("</joint>", i)
+        k = urdf.index('xyz="', i) + 5
+        xyz = urdf[k:urdf.index('"', k)].split()
+        urdf = urdf[:k] + " ".join(xyz[:2] + [repr(float(xyz[2]) + 0.05)]) + urdf[urdf.index('"', k):]
+        assert k < j
+    (tmp_path / "raised.urdf").write_text(urdf)
+    doc = _doc("diff_drive")
+    doc["robot"] = {"urdf": str(tmp_path / "raised.urdf"), "root_joint": "planar"}
+    traj = load_scene(doc).run(T=0.5)
     (w,) = traj.summary["warnings"]
     assert w.startswith("at the start the contact points are off the ground z = 0 (rolling(wheel_left_joint) "
-                        "0.08 m above, rolling(wheel_right_joint) 0.08 m above, rolling(caster_wheel_joint) 0.08 m above)")
-    assert "[initial] root height" in w
-    assert np.abs(traj.q[:, 2] - 0.08).max() <= 1e-15           # it rolls at its own height
+                        "0.05 m above, rolling(wheel_right_joint) 0.05 m above, rolling(caster_wheel_joint) 0.05 m above)")
+    assert "for a planar root, the root link's height in the URDF" in w
+
+
+def test_a_free_flyer_off_the_ground_is_put_on_it_at_the_start():
+    """A free flyer can reach the ground: its configuration is projected there once at the
+    start (as an inconsistent velocity is), said in a note, and held there."""
+    ff = load_scene({**_doc("diff_drive"), "robot": {"builtin": "diff_drive", "root_joint": "freeflyer"},
+                     "initial": {"root": [0.0, 0.0, 0.08, 0.02, -0.03, 0.0]}})
+    traj = ff.run(T=0.5)
+    assert traj.summary["warnings"] == []
+    (note,) = [n for n in traj.summary["notes"] if n.startswith("the initial configuration has contact points")]
+    assert "moved q onto z = 0" in note
+    ic = traj.summary["counters"]["initial_correction"]
+    assert max(ic["heights_before"]) > 0.05 and ic["configuration_change_norm"] > 0.05
+    system = ff.system()
+    for t, q in zip(traj.t, traj.q):
+        assert np.abs(system.contact_heights(t, q)).max() <= 1e-14
+    assert np.abs(traj.q[:, 3:5]).max() <= 1e-14                   # level again: roll, pitch 0
 
 
 def test_wheeled_robot_left_fixed_to_the_world_is_warned():
