@@ -155,6 +155,31 @@ def _unsupported_warnings(system):
     return out
 
 
+def _accuracy_warnings(stab, traj, H0):
+    """A run that finished but whose energy balance, or one velocity correction, says it is not
+    accurate: a stiff mode past the integrator's stability (a caster's relaxation, rate about
+    speed / trail), or a contact through a singular configuration (a wheel near flat)."""
+    out = []
+    if len(traj) < 2:
+        return out
+    err = traj.energy_error
+    scale = max(abs(H0), float(np.abs(traj.energy).max()), 1e-300)
+    k = int(np.argmax(err))
+    if err[k] > 1e-2 * scale:
+        out.append(f"energy balance off by {err[k]:.3g} ({100 * err[k] / scale:.3g} % of max |H|) at t = "
+                   f"{traj.t[k]:.6g}: the integration is not accurate at this step; compare with a smaller dt or "
+                   "a higher order (seen as causes besides a low order: a stiff mode past the integrator's "
+                   "stability, e.g. a caster's relaxation at a rate about speed / trail; a contact through a "
+                   "singular configuration, a wheel near flat)")
+    jump, t_jump = getattr(stab, "max_correction", 0.0), getattr(stab, "max_correction_t", None)
+    vmax = float(np.sqrt((traj.v ** 2).sum(axis=1)).max())
+    if t_jump is not None and jump > 1e-3 * (1.0 + vmax):
+        out.append(f"a velocity correction changed v by {jump:.3g} at t = {t_jump:.6g} (|v| up to {vmax:.3g}): "
+                   "the constraints jumped between two steps (a wheel near flat, whose contact point crosses "
+                   "the rim) or the step is far too large for them")
+    return out
+
+
 def _joint_limit_warnings(model, traj):
     """Joints with URDF position limits that the saved states leave (limits are not enforced)."""
     out = []
@@ -405,7 +430,7 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
                       "(no motion is compatible with the contacts, e.g. steering that violates Ackermann"
                       + ("; with c != 0 only the one velocity solving B v = -c" if system.rheonomic else "") + ")"]
                      if system.m and rank0 == model.nv else []) + _unsupported_warnings(system)
-                    + height.warnings() + _joint_limit_warnings(model, traj),
+                    + height.warnings() + _joint_limit_warnings(model, traj) + _accuracy_warnings(stab, traj, H0),
         "notes": _initial_state_notes(stab, residual_given, float(np.linalg.norm(v0))) + _rescaling_notes(stab, traj),
         "constraint_rank_changes": system.rank_changes,
         "kernel": system.kernel_note,

@@ -112,6 +112,7 @@ class VelocityCorrection(NoStabilization):
         self.hold_positions = bool(hold_positions)
         self.corrections = 0
         self.max_correction = 0.0
+        self.max_correction_t = None
         self.position_corrections = 0
         self.max_height_correction = 0.0
         self._heights0 = None
@@ -181,7 +182,7 @@ class VelocityCorrection(NoStabilization):
         self.corrections += 1
         n = self.system.correction_norm
         if n > self.max_correction:
-            self.max_correction = n
+            self.max_correction, self.max_correction_t = n, x.t
         return v
 
     def step(self, s, final=None):
@@ -190,6 +191,7 @@ class VelocityCorrection(NoStabilization):
 
     def counters(self):
         c = {"corrections": self.corrections, "max_velocity_correction": self.max_correction,
+             "max_velocity_correction_t": self.max_correction_t,
              "initial_correction": self.initial_correction}
         if self._heights0 is not None:
             c.update(position_corrections=self.position_corrections,

@@ -152,6 +152,30 @@ def test_wheeled_robot_left_fixed_to_the_world_is_warned():
         assert get_scene(name).run(T=0.1).summary["warnings"] == []
 
 
+def test_inaccurate_runs_that_finish_say_so():
+    """A run can end "ok" and still be wrong: a fork whose wheel falls through flat (the contact
+    point jumps across the rim: one correction removes a large part of v) and a diff drive
+    whose caster's relaxation (rate about speed / trail) is past AB3's stability at dt = 0.02
+    as it speeds up (at dt = 0.005 that happens too, after 10 s).
+    Both are warned about; the accurate runs of the same scenes are not."""
+    from conftest import tilted_wheel_model
+    robot = tilted_wheel_model()
+    system = ConstrainedSystem(robot, [RollingContact(robot, "wheel", 0.3)])
+    q0 = pin.neutral(robot.model)
+    q0[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(0.25, 0.0, 0.3)).coeffs()
+    fork = simulate(system, q0, np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.8, 8.0]), T=2.0, dt=0.01, integrator="rk4")
+    assert fork.status == "ok"
+    warnings = fork.summary["warnings"]
+    assert any(w.startswith("energy balance off by") for w in warnings)
+    (jump,) = [w for w in warnings if w.startswith("a velocity correction changed v by")]
+    assert "a wheel near flat" in jump
+    short = simulate(system, q0, np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.8, 8.0]), T=0.2, dt=0.01, integrator="rk4")
+    assert short.summary["warnings"] == []                        # before it falls
+    stiff = get_scene("diff_drive").run(dt=0.02, T=10.0)
+    assert any(w.startswith("energy balance off by") for w in stiff.summary["warnings"])
+    assert get_scene("diff_drive").run(dt=0.01, T=10.0).summary["warnings"] == []
+
+
 def _doc(name):
     import tomllib
     return tomllib.loads((robots_dir() / name / f"{name}.toml").read_text())
