@@ -144,8 +144,20 @@ def _joint_config(robot, name, value, where):
     vals = _numbers(value, where)
     if j.nq == 2 and j.nv == 1 and len(vals) == 1:   # unbounded revolute: cos, sin
         return j, [math.cos(vals[0]), math.sin(vals[0])]
+    kind = {"JointModelPlanar": "planar", "JointModelFreeFlyer": "freeflyer"}.get(j.shortname())
+    if kind and len(vals) == j.nv:                   # as [initial] root: x, y, (z,) roll, pitch, yaw
+        return j, _root_config(kind, vals, where)
+    if kind and len(vals) == j.nq:                   # the raw configuration: its rotation must be unit
+        rot = vals[2:] if kind == "planar" else vals[3:]
+        norm = math.sqrt(sum(x * x for x in rot))
+        if abs(norm - 1.0) > 1e-9:
+            what = "cos, sin" if kind == "planar" else "quaternion qx, qy, qz, qw"
+            raise SceneError(f"{where}: the {what} of joint {name!r} has norm {norm:.6g}, not 1; give "
+                             f"{j.nv} numbers ({'x, y, yaw' if kind == 'planar' else 'x, y, z, roll, pitch, yaw'}) "
+                             "or a unit rotation")
     if len(vals) != j.nq:
-        raise SceneError(f"{where}: joint {name!r} needs {j.nq} numbers, got {len(vals)}")
+        also = f" (or {j.nv}: x, y, ... roll, pitch, yaw)" if kind else ""
+        raise SceneError(f"{where}: joint {name!r} needs {j.nq} numbers{also}, got {len(vals)}")
     return j, vals
 
 

@@ -18,6 +18,7 @@ from pin_nh import get_scene
 from pin_nh.cli import main as cli_main
 from pin_nh.constraints import RollingContact
 from pin_nh.model import robots_dir
+from pin_nh.errors import SceneError
 from pin_nh.scene import builtin_scenes, load_scene
 
 ROBOTS = ("diff_drive", "tiago_base", "car")
@@ -220,6 +221,26 @@ def test_a_urdf_floating_joint_counts_as_a_free_flyer(tmp_path):
     traj = sc.run(T=2.0)
     check_run(traj, rows=9, rank=8)
     assert traj.summary["warnings"] == [] and np.abs(traj.q[:, 2]).max() <= 1e-15
+
+
+def test_a_urdf_floating_joint_takes_its_pose_like_the_root(tmp_path):
+    """[initial] q of a floating joint: six numbers (x, y, z, roll, pitch, yaw) as the root's, or
+    its seven coordinates with a unit quaternion; another norm is an error, not a silent pose."""
+    urdf = (robots_dir() / "diff_drive" / "diff_drive.urdf").read_text()
+    i = urdf.index("<link ")
+    (tmp_path / "floating.urdf").write_text(
+        urdf[:i] + '<link name="world"/><joint name="float" type="floating"><parent link="world"/>'
+        '<child link="base_footprint"/></joint>\n  ' + urdf[i:])
+    doc = scene_doc("diff_drive")
+    doc["robot"] = {"urdf": str(tmp_path / "floating.urdf")}
+    doc["initial"] = {"q": {"float": [0.1, 0.2, 0.0, 0.0, 0.0, 0.3]}}
+    q0 = load_scene(doc).q0
+    np.testing.assert_allclose(q0[:7], [0.1, 0.2, 0.0, 0.0, 0.0, math.sin(0.15), math.cos(0.15)], atol=1e-16)
+    doc["initial"] = {"q": {"float": [0.1, 0.2, 0.0, 0.0, 0.0, math.sin(0.15), math.cos(0.15)]}}
+    np.testing.assert_allclose(load_scene(doc).q0[:7], q0[:7], atol=1e-16)
+    doc["initial"] = {"q": {"float": [0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 1.0]}}
+    with pytest.raises(SceneError, match="quaternion qx, qy, qz, qw of joint 'float' has norm 1.11803, not 1"):
+        load_scene(doc)
 
 
 def test_skates_on_a_free_flyer_are_warned():
