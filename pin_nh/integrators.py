@@ -82,6 +82,13 @@ class Space:
         self.vector_space = vector_space
         self.planar = [(j.idx_q, j.idx_v) for j in model.joints[1:] if j.shortname() == "JointModelPlanar"]
         self.free = [(j.idx_q, j.idx_v) for j in model.joints[1:] if j.shortname() == "JointModelFreeFlyer"]
+        # joints whose block of dDifference is the identity (one-dof revolute, continuous and
+        # prismatic joints, translations): with only those besides planar and free-flyer joints
+        # the chart map needs no call to Pinocchio
+        self._identity_rest = all(
+            j.shortname() in ("JointModelPlanar", "JointModelFreeFlyer", "JointModelTranslation")
+            or (j.nv == 1 and j.shortname().startswith(("JointModelR", "JointModelP")))
+            for j in model.joints[1:])
 
     def advance(self, q, dq):
         out = pin.integrate(self.model, q, dq)
@@ -136,13 +143,18 @@ class Space:
         cancellation as its exponentials."""
         if self.vector_space:
             return v
-        out = pin.dDifference(self.model, q_base, q, pin.ArgumentPosition.ARG1) @ v
+        full = None if self._identity_rest else pin.dDifference(self.model, q_base, q, pin.ArgumentPosition.ARG1) @ v
+        out = v.copy() if full is None else full
         for iq, iv in self.planar:
             out[iv:iv + 3] = self._planar_chart_velocity(q_base[iq:iq + 4], q[iq:iq + 4], v[iv:iv + 3])
         for iq, iv in self.free:
             u = self._se3_log_small(q_base[iq:iq + 7], q[iq:iq + 7])
             if u is not None:
                 out[iv:iv + 6] = self._se3_chart_velocity(u, v[iv:iv + 6])
+            else:                                  # large turns: Pinocchio's is accurate there
+                if full is None:
+                    full = pin.dDifference(self.model, q_base, q, pin.ArgumentPosition.ARG1) @ v
+                out[iv:iv + 6] = full[iv:iv + 6]
         return out
 
     @staticmethod

@@ -156,3 +156,20 @@ def test_radau_keeps_going_when_a_coordinate_does_not_enter_the_dynamics():
     rk4 = sc.run(integrator="rk4", dt=0.005, T=60.0, save_every=1000)
     np.testing.assert_allclose(radau.q[-1, :4], rk4.q[-1, :4], atol=1e-5)
     assert radau.constraint_residual.max() <= 1e-13
+
+
+@pytest.mark.parametrize("name", ["diff_drive", "tiago_base", "car"])
+def test_chart_map_of_wheeled_robots_agrees_with_pinocchio_at_large_turns(name):
+    """The chart map skips Pinocchio when every other joint's block is the identity (continuous
+    wheels, locked-steering cars): at turns where Pinocchio is accurate both must agree."""
+    from pin_nh import get_scene
+    model = get_scene(name).robot.model
+    space = Space(model, vector_space=False)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        qb = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
+        u, v = rng.normal(size=model.nv), rng.normal(size=model.nv)
+        u[2] = rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 2.0)          # the planar root's turn
+        q = space.advance(qb, u)
+        np.testing.assert_allclose(space.chart_velocity(qb, q, v),
+                                   pin.dDifference(model, qb, q, pin.ArgumentPosition.ARG1) @ v, atol=2e-15)
