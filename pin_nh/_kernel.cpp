@@ -286,12 +286,15 @@ class Kernel {
     c.sx = c.radius * c.az * c.t2x;
     c.sy = c.radius * c.az * c.t2y;
     c.sz = -c.radius * c.n;
-    Eigen::Matrix<double, 3, 6> T;
+    Eigen::Matrix<double, 2, 6> T;
     T << c.t1x, c.t1y, 0.0, -c.t1y * c.sz, c.t1x * c.sz, c.t1y * c.sx - c.t1x * c.sy,
-         c.t2x, c.t2y, 0.0, -c.t2y * c.sz, c.t2x * c.sz, c.t2y * c.sx - c.t2x * c.sy,
-         0.0, 0.0, 1.0, c.sy, -c.sx, 0.0;
-    const int k = c.normal ? 3 : 2;
-    B.middleRows(row, k).noalias() = T.topRows(k) * J_;
+         c.t2x, c.t2y, 0.0, -c.t2y * c.sz, c.t2x * c.sz, c.t2y * c.sx - c.t2x * c.sy;
+    B.middleRows<2>(row).noalias() = T * J_;
+    if (c.normal) {  // e_zᵀ (v_C + ω × s): [0, 0, 1, s_y, -s_x, 0] J
+      Eigen::Matrix<double, 1, 6> n;
+      n << 0.0, 0.0, 1.0, c.sy, -c.sx, 0.0;
+      B.row(row + 2).noalias() = n * J_;
+    }
     return true;
   }
 
