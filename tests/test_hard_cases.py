@@ -174,6 +174,10 @@ def test_inaccurate_runs_that_finish_say_so():
     stiff = get_scene("diff_drive").run(dt=0.02, T=10.0)
     assert any(w.startswith("energy balance off by") for w in stiff.summary["warnings"])
     assert get_scene("diff_drive").run(dt=0.01, T=10.0).summary["warnings"] == []
+    # the threshold, 1 % of max |H|: explicit Euler on the wheel loses 1.9 % over 20 s at dt = 0.01
+    (w,) = get_scene("rolling_wheel").run(integrator="euler", dt=0.01).summary["warnings"]
+    assert w.startswith("energy balance off by 0.247 (1.92 % of max |H|)")
+    assert get_scene("rolling_wheel").run(integrator="euler", dt=0.002).summary["warnings"] == []
 
 
 def _doc(name):

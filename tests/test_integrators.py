@@ -173,3 +173,20 @@ def test_chart_map_of_wheeled_robots_agrees_with_pinocchio_at_large_turns(name):
         q = space.advance(qb, u)
         np.testing.assert_allclose(space.chart_velocity(qb, q, v),
                                    pin.dDifference(model, qb, q, pin.ArgumentPosition.ARG1) @ v, atol=2e-15)
+
+
+@pytest.mark.parametrize("th", [0.09, 0.05, 1e-2, 1e-3, 1e-5, 0.0])
+def test_free_flyer_small_turn_log_inverts_the_exponential(th):
+    """log(q_b⁻¹ (q_b ∘ exp u)) = u to round-off, up to the 0.1 rad where the series hands over
+    to Pinocchio (its last terms count there), and whichever sign the quaternion of q carries."""
+    model = pin.Model()
+    model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
+    space = Space(model, vector_space=False)
+    qb = np.concatenate([[0.2, -0.1, 0.4], pin.Quaternion(pin.rpy.rpyToMatrix(0.3, -0.2, 1.1)).coeffs()])
+    axis = np.array([0.2, -0.3, 0.9]) / np.linalg.norm([0.2, -0.3, 0.9])
+    u = np.concatenate([[0.3, -0.25, 0.1], th * axis])
+    q = space.advance(qb, u)
+    for sign in (1.0, -1.0):
+        q2 = np.concatenate([q[:3], sign * q[3:]])
+        rho, phi = space._se3_log_small(qb, q2)
+        np.testing.assert_allclose(np.concatenate([rho, phi]), u, rtol=0, atol=4e-16)

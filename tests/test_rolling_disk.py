@@ -271,8 +271,9 @@ def test_free_coin_converges_to_the_steady_circle_as_its_carrier_vanishes(kernel
     assert 8 < lean_a / lean_b < 12 and 8 < end_a / end_b < 12      # proportional to the carrier
 
 
-@pytest.mark.parametrize("integrator,free_drift", [("ab3", 1e-8), ("rk4", 1e-12)])
-def test_a_wobbling_free_coins_contact_height_is_held(kernel, integrator, free_drift):
+@pytest.mark.parametrize("integrator,dt,free_drift", [("ab3", 2e-3, 1e-8), ("rk4", 2e-3, 1e-12),
+                                                      ("scipy:DOP853", 0.05, 1e-12)])
+def test_a_wobbling_free_coins_contact_height_is_held(kernel, integrator, dt, free_drift):
     """With a lean rate the contact geometry changes every step: the normal row alone lets the
     height drift with the integration error; the velocity correction's position step (on by
     default) holds it at round-off without changing the motion beyond that error."""
@@ -283,7 +284,7 @@ def test_a_wobbling_free_coins_contact_height_is_held(kernel, integrator, free_d
     system = ConstrainedSystem(robot, [RollingContact(robot, "spin", 0.3)], kernel=kernel)
     out = {}
     for hold in (True, False):
-        traj = simulate(system, q0, v0, T=3.0, dt=2e-3, integrator=integrator, save_every=5,
+        traj = simulate(system, q0, v0, T=3.0, dt=dt, integrator=integrator, save_every=5 if dt < 0.01 else 1,
                         stabilizer=lambda integ: VelocityCorrection(integ, hold_positions=hold))
         assert traj.status == "ok"
         z = np.abs([system.contact_heights(t, q)[0] for t, q in zip(traj.t, traj.q)]).max()

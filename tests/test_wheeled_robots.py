@@ -243,6 +243,35 @@ def test_a_urdf_floating_joint_takes_its_pose_like_the_root(tmp_path):
         load_scene(doc)
 
 
+def test_a_tilted_free_flyer_car_is_put_on_its_four_wheels():
+    """Four wheels on one chassis: four normal rows of rank three. The start, raised and tilted,
+    is projected onto the ground by minimum-norm Gauss-Newton steps in the mass metric (each
+    step's M Δq lies in the span of the normal rows), and the car then drives on it."""
+    doc = scene_doc("car")
+    doc["robot"]["root_joint"] = "freeflyer"
+    vx, vy, w = doc["initial"]["v"]["root"]
+    doc["initial"]["v"]["root"] = [vx, vy, 0.0, 0.0, 0.0, w]
+    doc["initial"]["root"] = [0.0, 0.0, 0.05, 0.02, -0.03, 0.1]
+    sc = load_scene(doc)
+    system = sc.system()
+    assert system.holonomic_rows.size == 4
+    q0, model = sc.q0, sc.robot.model
+    assert np.abs(system.holonomic_values(0.0, q0)).max() > 0.03
+    q1, _ = system.correct_positions(0.0, q0, np.zeros(4), "mass", iterations=1)
+    Bn = system.evaluate(0.0, q0)[0][system.holonomic_rows].copy()
+    M = pin.crba(model, model.createData(), q0)
+    M = np.triu(M) + np.triu(M, 1).T
+    step = M @ pin.difference(model, q0, q1)
+    coef = np.linalg.lstsq(Bn.T, step, rcond=None)[0]
+    assert np.linalg.norm(Bn.T @ coef - step) <= 1e-12 * np.linalg.norm(step)
+    assert np.linalg.matrix_rank(Bn, tol=1e-10) == 3
+    traj = sc.run(T=2.0)
+    assert traj.status == "ok" and traj.summary["warnings"] == []
+    assert any(n.startswith("the initial configuration has contact points off the ground") for n in traj.summary["notes"])
+    heights = [system.contact_heights(t, q) for t, q in zip(traj.t, traj.q)]
+    assert np.abs(heights).max() <= 1e-14 and traj.constraint_residual.max() <= 1e-13
+
+
 def test_skates_on_a_free_flyer_are_warned():
     doc = scene_doc("chaplygin_sleigh")
     doc["robot"]["root_joint"] = "freeflyer"
