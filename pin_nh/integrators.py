@@ -56,12 +56,13 @@ def _cross(a, b):
 
 
 def _se3_coefficients(th):
-    """(1 - cos θ)/θ², (θ - sin θ)/θ³ and sin(θ/2)/θ without cancellation (series below 1e-2,
-    where their next terms are below 3e-17)."""
-    if th < 1e-2:
+    """(1 - cos θ)/θ², (θ - sin θ)/θ³ and sin(θ/2)/θ without cancellation (series below 0.1,
+    where their next terms are below 3e-18; above it (θ - sin θ)/θ³ loses at most ~1e-15)."""
+    if th < 0.1:
         t2 = th * th
-        return 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0, \
-            0.5 - t2 / 48.0 + t2 * t2 / 3840.0
+        return (0.5 + t2 * (-1.0 / 24.0 + t2 * (1.0 / 720.0 + t2 * (-1.0 / 40320.0 + t2 / 3628800.0)))), \
+            (1.0 / 6.0 + t2 * (-1.0 / 120.0 + t2 * (1.0 / 5040.0 + t2 * (-1.0 / 362880.0 + t2 / 39916800.0)))), \
+            (0.5 + t2 * (-1.0 / 48.0 + t2 * (1.0 / 3840.0 + t2 * (-1.0 / 645120.0 + t2 / 185794560.0))))
     h = math.sin(0.5 * th)
     return 2.0 * h * h / (th * th), (th - math.sin(th)) / th ** 3, h / th
 
@@ -435,14 +436,20 @@ class ScipyIntegrator(Integrator):
     step at a time. The state is y = [u, v, W] with q = q_b ⊕ u in a chart at q_b (re-based
     when |u| > 0.5 on a Lie group). ``h`` is the largest step allowed (``max_step``)."""
     fixed_step = False
-    METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+    # BDF and LSODA keep their own history of y (BDF's difference array, LSODA's Fortran state),
+    # which a velocity correction or a re-based chart between steps would not reach
+    METHODS = ("RK45", "RK23", "DOP853", "Radau")
 
     def __init__(self, method="DOP853", rtol=1e-8, atol=1e-10):
+        if method in ("BDF", "LSODA"):
+            raise InputError(f"scipy method {method} keeps its own history of the state, which the velocity "
+                             f"correction and the chart's re-basing change between steps; use one of "
+                             f"{', '.join(self.METHODS)} (Radau for stiff problems)")
         if method not in self.METHODS:
             raise InputError(f"scipy method {did_you_mean(method, self.METHODS)}")
         self.method, self.rtol, self.atol = method, float(rtol), float(atol)
         self.name = f"scipy:{method}"
-        self.order = {"RK45": 5, "RK23": 3, "DOP853": 8, "Radau": 5, "BDF": 5, "LSODA": 12}[method]
+        self.order = {"RK45": 5, "RK23": 3, "DOP853": 8, "Radau": 5}[method]
 
     def init(self, fun, state, h, space, t_bound=np.inf):
         s = super().init(fun, state, h, space)

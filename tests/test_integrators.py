@@ -71,7 +71,7 @@ def test_free_flyer_step_keeps_the_sideways_displacement_of_small_turns(th):
         assert np.abs(pin.difference(model, out, pin.integrate(model, q, np.concatenate([v, w])))).max() <= 1e-15
 
 
-@pytest.mark.parametrize("th", [1.5, 0.2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 1e-6, 1e-9, 0.0])
+@pytest.mark.parametrize("th", [1.5, 0.2, 0.09, 0.02, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 1e-6, 1e-9, 0.0])
 def test_planar_chart_velocity_is_the_inverse_right_jacobian(th):
     """u̇ = J_r(u)⁻¹ v on SE(2), checked through its definition: the chart velocity w of
     u = log(q_b⁻¹ q) must satisfy J_r(u) w = v, with J_r written out from the series of
@@ -127,6 +127,9 @@ def test_unknown_integrator_lists_the_valid_ones():
         make_integrator("rk5")
     with pytest.raises(InputError, match="DOP853"):
         make_integrator("scipy:DOP54")
+    for method in ("BDF", "LSODA"):      # their own history of y would not see the corrections
+        with pytest.raises(InputError, match=f"{method} keeps its own history of the state.*Radau"):
+            make_integrator(f"scipy:{method}")
 
 
 def test_rhs_and_projection_return_arrays_that_later_calls_leave_alone():
