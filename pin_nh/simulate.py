@@ -118,27 +118,24 @@ class _Conditioning:
         return out
 
 
-def _translates(model):
-    """Whether some joint of the model can translate (prismatic, planar, free flyer, ...)."""
-    q = pin.neutral(model)
-    for j in range(1, model.njoints):
-        jm = model.joints[j]
-        jd = jm.createData()
-        jm.calc(jd, q)
-        if np.any(np.asarray(jd.S)[:3]):
-            return True
-    return False
+def _fixed_wheels(system, q):
+    """Rolling contacts whose wheel centre no joint can move horizontally (at q)."""
+    model, data = system.model, system.model.createData()
+    pin.computeJointJacobians(model, data, q)
+    return [c.name for c in system.constraints if isinstance(c, RollingContact)
+            and not np.any(np.abs(pin.getJointJacobian(model, data, c.jid, pin.LOCAL_WORLD_ALIGNED)[:2]) > 1e-12)]
 
 
-def _unsupported_warnings(system):
-    """Contacts on a robot fixed to the world; a free flyer held up by contacts that have no
-    normal row (it falls through the ground)."""
+def _unsupported_warnings(system, q0):
+    """Wheels fixed to the world; a free flyer held up by contacts that have no normal row (it
+    falls through the ground)."""
     robot = system.robot
     model = robot.model
-    if getattr(robot, "root_joint", "none") == "none" and system.constraints and not _translates(model):
-        return ["the robot is fixed to the world (root_joint = 'none' and none of its joints translates): "
-                "its contacts can only hold it in place; a mobile robot needs root_joint = 'planar' or "
-                "'freeflyer'"]
+    fixed = _fixed_wheels(system, q0)
+    if fixed:
+        root = getattr(robot, "root_joint", "none")
+        return [f"no joint moves the centre of {', '.join(fixed)} over the ground (root_joint = '{root}'): "
+                "those wheels can only stand still; a mobile robot needs root_joint = 'planar' or 'freeflyer'"]
     if not system.constraints or not has_free_flyer(model) or not np.any(model.gravity.linear):
         return []
     out = []
@@ -155,7 +152,7 @@ def _unsupported_warnings(system):
     return out
 
 
-def _accuracy_warnings(stab, traj, H0):
+def _accuracy_warnings(stab, traj, H0, system):
     """A run that finished but whose energy balance, or one velocity correction, says it is not
     accurate: a stiff mode past the integrator's stability (a caster's relaxation, rate about
     speed / trail), or a contact through a singular configuration (a wheel near flat)."""
@@ -163,10 +160,16 @@ def _accuracy_warnings(stab, traj, H0):
     if len(traj) < 2:
         return out
     err = traj.energy_error
-    scale = max(abs(H0), float(np.abs(traj.energy).max()), 1e-300)
+    # the scale of the energy that moves: largest kinetic energy plus the range of the potential
+    # (a constant in U, e.g. a base's height m g z, must not hide an error)
+    idx = np.unique(np.linspace(0, len(traj) - 1, min(len(traj), 2001)).astype(int))
+    T = np.array([system.kinetic_energy(traj.q[i], traj.v[i]) for i in idx])
+    U = traj.energy[idx] - T
+    scale = max(float(T.max()) + float(U.max() - U.min()), 1e-300)
     k = int(np.argmax(err))
     if err[k] > 1e-2 * scale:
-        out.append(f"energy balance off by {err[k]:.3g} ({100 * err[k] / scale:.3g} % of max |H|) at t = "
+        out.append(f"energy balance off by {err[k]:.3g} ({100 * err[k] / scale:.3g} % of the energy in motion, "
+                   f"max T + range of U) at t = "
                    f"{traj.t[k]:.6g}: the integration is not accurate at this step; compare with a smaller dt or "
                    "a higher order (seen as causes besides a low order: a stiff mode past the integrator's "
                    "stability, e.g. a caster's relaxation at a rate about speed / trail; a contact through a "
@@ -429,8 +432,8 @@ def simulate(system, q0, v0, T, dt, integrator="ab3", stabilizer="velocity_corre
         "warnings": ([f"constraints admit only v = 0: rank {rank0} of B equals nv = {model.nv} at t0 "
                       "(no motion is compatible with the contacts, e.g. steering that violates Ackermann"
                       + ("; with c != 0 only the one velocity solving B v = -c" if system.rheonomic else "") + ")"]
-                     if system.m and rank0 == model.nv else []) + _unsupported_warnings(system)
-                    + height.warnings() + _joint_limit_warnings(model, traj) + _accuracy_warnings(stab, traj, H0),
+                     if system.m and rank0 == model.nv else []) + _unsupported_warnings(system, q0)
+                    + height.warnings() + _joint_limit_warnings(model, traj) + _accuracy_warnings(stab, traj, H0, system),
         "notes": _initial_state_notes(stab, residual_given, float(np.linalg.norm(v0))) + _rescaling_notes(stab, traj),
         "constraint_rank_changes": system.rank_changes,
         "kernel": system.kernel_note,

@@ -141,15 +141,29 @@ def test_a_free_flyer_off_the_ground_is_put_on_it_at_the_start():
 
 def test_wheeled_robot_left_fixed_to_the_world_is_warned():
     """root_joint defaults to "none" (the paper's wheel moves by its own prismatic joints); a
-    mobile robot loaded that way cannot go anywhere, and the run says so."""
+    mobile robot loaded that way cannot go anywhere, and the run names the wheels whose centres
+    no joint can move. A wheel on a turntable arm (root none too) rolls round its circle and is
+    not warned about."""
     doc = _doc("diff_drive")
     doc["robot"] = {"builtin": "diff_drive"}                   # root_joint omitted
     doc["initial"] = {}
     traj = load_scene(doc).run(T=0.5)
-    (w,) = [w for w in traj.summary["warnings"] if w.startswith("the robot is fixed to the world")]
-    assert "root_joint = 'planar' or 'freeflyer'" in w
+    (w,) = [w for w in traj.summary["warnings"] if w.startswith("no joint moves the centre of")]
+    assert "rolling(wheel_left_joint), rolling(wheel_right_joint)" in w and "root_joint = 'none'" in w
+    assert "caster" not in w                                   # the swivel carries that one round
     for name in ("rolling_wheel", "rolling_disk"):                # root none, moved by their joints
         assert get_scene(name).run(T=0.1).summary["warnings"] == []
+    from conftest import CodeRobot
+    m = pin.Model()
+    arm = m.addJoint(0, pin.JointModelRZ(), pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.3])), "turn")
+    m.appendBodyToJoint(arm, pin.Inertia(1.0, np.array([0.5, 0.0, 0.0]), np.diag([0.01, 0.1, 0.1])), pin.SE3.Identity())
+    w = m.addJoint(arm, pin.JointModelRX(), pin.SE3(np.eye(3), np.array([1.0, 0.0, 0.0])), "wheel")
+    m.appendBodyToJoint(w, pin.Inertia(1.0, np.zeros(3), np.diag([0.045, 0.02, 0.02])), pin.SE3.Identity())
+    robot = CodeRobot(m, "none")
+    system = ConstrainedSystem(robot, [RollingContact(robot, "wheel", 0.3)])
+    traj = simulate(system, pin.neutral(m), np.array([1.0, -1.0 / 0.3]), T=2.0, dt=1e-3, integrator="rk4")
+    assert traj.status == "ok" and traj.summary["warnings"] == []
+    assert traj.q[-1, 0] == pytest.approx(2.0, rel=1e-12)        # the arm turned at 1 rad/s
 
 
 def test_inaccurate_runs_that_finish_say_so():
@@ -174,10 +188,11 @@ def test_inaccurate_runs_that_finish_say_so():
     stiff = get_scene("diff_drive").run(dt=0.02, T=10.0)
     assert any(w.startswith("energy balance off by") for w in stiff.summary["warnings"])
     assert get_scene("diff_drive").run(dt=0.01, T=10.0).summary["warnings"] == []
-    # the threshold, 1 % of max |H|: explicit Euler on the wheel loses 1.9 % over 20 s at dt = 0.01
+    # the threshold, 1 % of the energy in motion (max T + range of U): explicit Euler on the wheel
+    # is 8 % off over 20 s at dt = 0.01, 0.4 % at dt = 0.0005
     (w,) = get_scene("rolling_wheel").run(integrator="euler", dt=0.01).summary["warnings"]
-    assert w.startswith("energy balance off by 0.247 (1.92 % of max |H|)")
-    assert get_scene("rolling_wheel").run(integrator="euler", dt=0.002).summary["warnings"] == []
+    assert w.startswith("energy balance off by 0.247 (8.06 % of the energy in motion")
+    assert get_scene("rolling_wheel").run(integrator="euler", dt=0.0005, save_every=20).summary["warnings"] == []
 
 
 def _doc(name):
