@@ -202,19 +202,24 @@ class Space:
         """J_r(u)⁻¹ v on SE(3) by its series in ad_u (ad_(ρ, φ) (a, b) = (φ × a + ρ × b, φ × b)),
         for the turns |φ| < 0.1 where Pinocchio 4.1's Jlog6 loses up to 1e-8 of it (at 1e-3) and
         the first term left out is below 1e-18."""
-        rho, phi = u
-        a, b = tuple(v[:3].tolist()), tuple(v[3:].tolist())
-        out = list(a + b)
+        (r0, r1, r2), (p0, p1, p2) = u
+        a0, a1, a2, b0, b1, b2 = v.tolist()
+        out = [a0, a1, a2, b0, b1, b2]
         small = 1e-17 * (1.0 + max(map(abs, out)))
         for coef in cls._JR_INV:
-            pa, pr, pb = _cross(phi, a), _cross(rho, b), _cross(phi, b)
-            a, b = (pa[0] + pr[0], pa[1] + pr[1], pa[2] + pr[2]), pb
+            # (a, b) <- ad_u (a, b) = (φ × a + ρ × b, φ × b)
+            a0, a1, a2, b0, b1, b2 = (p1 * a2 - p2 * a1 + r1 * b2 - r2 * b1, p2 * a0 - p0 * a2 + r2 * b0 - r0 * b2,
+                                      p0 * a1 - p1 * a0 + r0 * b1 - r1 * b0,
+                                      p1 * b2 - p2 * b1, p2 * b0 - p0 * b2, p0 * b1 - p1 * b0)
             if coef:
-                for i in range(3):
-                    out[i] += coef * a[i]
-                    out[i + 3] += coef * b[i]
-            if max(map(abs, a + b)) <= small:      # the rest is smaller still (coefficients ≤ 1/12)
-                break
+                out[0] += coef * a0
+                out[1] += coef * a1
+                out[2] += coef * a2
+                out[3] += coef * b0
+                out[4] += coef * b1
+                out[5] += coef * b2
+            if max(abs(a0), abs(a1), abs(a2), abs(b0), abs(b1), abs(b2)) <= small:
+                break   # the rest is smaller still (coefficients ≤ 1/12)
         return np.array(out)
 
     @staticmethod
