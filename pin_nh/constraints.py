@@ -24,6 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import ConstraintError, ModelError
+from .vec3 import cross
 
 LWA = pin.LOCAL_WORLD_ALIGNED
 
@@ -41,10 +42,6 @@ def joint_axis(model, jid) -> np.ndarray:
         if S.size == 6 and np.allclose(S[:3], 0.0, atol=1e-12) and abs(np.linalg.norm(S[3:]) - 1.0) < 1e-9:
             return S[3:].copy()
     raise ModelError(f"a rolling wheel needs a revolute joint, got {short} for {model.names[jid]!r}")
-
-
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 class Constraint(abc.ABC):
@@ -250,7 +247,7 @@ class SkateContact(Constraint):
         b, hn, n = self._geo
         ap = pin.getFrameClassicalAcceleration(model, data, fid, LWA).linear.tolist()
         vp0, vp1, _, w0, w1, w2 = pin.getFrameVelocity(model, data, fid, LWA).vector.tolist()
-        bdot = _cross((w0, w1, w2), b)
+        bdot = cross((w0, w1, w2), b)
         hx, hy = b[0] / hn, b[1] / hn
         proj = hx * bdot[0] + hy * bdot[1]
         dhx, dhy = (bdot[0] - proj * hx) / hn, (bdot[1] - proj * hy) / hn

@@ -36,6 +36,7 @@ import pinocchio as pin
 import scipy.integrate
 
 from .errors import InputError, did_you_mean
+from .vec3 import cross
 
 
 @dataclass
@@ -49,10 +50,6 @@ class State:
 
     def copy(self):
         return State(self.t, self.q.copy(), self.v.copy(), self.w)
-
-
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 def _se3_coefficients(th):
@@ -181,14 +178,14 @@ class Space:
         phi = (k * rx, k * ry, k * rz)
         # R_bᵀ d = d - 2 w_b (b × d) + 2 b × (b × d)  (rotation by the conjugate quaternion)
         d = (q[0] - qb[0], q[1] - qb[1], q[2] - qb[2])
-        c = _cross((bx, by, bz), d)
-        cc = _cross((bx, by, bz), c)
+        c = cross((bx, by, bz), d)
+        cc = cross((bx, by, bz), c)
         p = tuple(d[i] - 2.0 * bw * c[i] + 2.0 * cc[i] for i in range(3))
-        t1 = _cross(phi, p)
-        t2 = _cross(phi, t1)
-        t4 = _cross(phi, _cross(phi, t2))
-        t6 = _cross(phi, _cross(phi, t4))
-        t8 = _cross(phi, _cross(phi, t6))
+        t1 = cross(phi, p)
+        t2 = cross(phi, t1)
+        t4 = cross(phi, cross(phi, t2))
+        t6 = cross(phi, cross(phi, t4))
+        t8 = cross(phi, cross(phi, t6))
         rho = [p[i] - 0.5 * t1[i] + t2[i] / 12.0 - t4[i] / 720.0 + t6[i] / 30240.0 - t8[i] / 1209600.0
                for i in range(3)]
         return rho, phi

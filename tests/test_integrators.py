@@ -9,6 +9,14 @@ from pin_nh.errors import InputError
 from pin_nh.integrators import Space, make_integrator
 
 
+def free_flyer():
+    """A lone free-flyer joint, its Space, a tilted base rotation and a tilted turning axis."""
+    model = pin.Model()
+    model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
+    axis = np.array([0.2, -0.3, 0.9]) / np.linalg.norm([0.2, -0.3, 0.9])
+    return model, Space(model, vector_space=False), pin.rpy.rpyToMatrix(0.3, -0.2, 1.1), axis
+
+
 def planar_model():
     m = pin.Model()
     m.addJoint(0, pin.JointModelPlanar(), pin.SE3.Identity(), "root_joint")
@@ -49,12 +57,8 @@ def test_free_flyer_step_keeps_the_sideways_displacement_of_small_turns(th):
     p + R (v + b ω × v + c ω × (ω × v)) with b, c evaluated in exact rational arithmetic of
     their series (Pinocchio 4.1's exp6 is up to 1e-9 off in the sideways part at 1e-4..1e-3)."""
     from fractions import Fraction
-    model = pin.Model()
-    model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
-    space = Space(model, vector_space=False)
-    R0 = pin.rpy.rpyToMatrix(0.3, -0.2, 1.1)
+    model, space, R0, axis = free_flyer()
     q = np.concatenate([[0.0, 0.0, 0.0], pin.Quaternion(R0).coeffs()])   # displacement = position: no round-off of p
-    axis = np.array([0.2, -0.3, 0.9]) / np.linalg.norm([0.2, -0.3, 0.9])
     w, v = th * axis, np.array([1e-3, 2e-4, -1e-4])
     out = space.advance(q, np.concatenate([v, w]))
     t2 = Fraction(th) ** 2
@@ -101,11 +105,8 @@ def test_planar_chart_velocity_is_the_inverse_right_jacobian(th):
 def test_free_flyer_chart_velocity_is_the_inverse_right_jacobian(th):
     """The same on SE(3): J_r(u) w = v with J_r = Σ (-ad_u)ⁿ/(n+1)! summed as 6x6 matrices
     (Pinocchio 4.1's Jlog6 is up to 1e-8 off at turns of 1e-4..1e-2 rad)."""
-    model = pin.Model()
-    model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
-    space = Space(model, vector_space=False)
-    qb = np.concatenate([[0.2, -0.1, 0.4], pin.Quaternion(pin.rpy.rpyToMatrix(0.3, -0.2, 1.1)).coeffs()])
-    axis = np.array([0.2, -0.3, 0.9]) / np.linalg.norm([0.2, -0.3, 0.9])
+    model, space, R0, axis = free_flyer()
+    qb = np.concatenate([[0.2, -0.1, 0.4], pin.Quaternion(R0).coeffs()])
     u = np.concatenate([[0.3, -0.05, 0.1], th * axis])
     q = space.advance(qb, u)
     v = np.array([1.0, 0.1, 0.3, -0.4, 0.2, 0.5])
@@ -182,11 +183,8 @@ def test_chart_map_of_wheeled_robots_agrees_with_pinocchio_at_large_turns(name):
 def test_free_flyer_small_turn_log_inverts_the_exponential(th):
     """log(q_b⁻¹ (q_b ∘ exp u)) = u to round-off, up to the 0.1 rad where the series hands over
     to Pinocchio (its last terms count there), and whichever sign the quaternion of q carries."""
-    model = pin.Model()
-    model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
-    space = Space(model, vector_space=False)
-    qb = np.concatenate([[0.2, -0.1, 0.4], pin.Quaternion(pin.rpy.rpyToMatrix(0.3, -0.2, 1.1)).coeffs()])
-    axis = np.array([0.2, -0.3, 0.9]) / np.linalg.norm([0.2, -0.3, 0.9])
+    model, space, R0, axis = free_flyer()
+    qb = np.concatenate([[0.2, -0.1, 0.4], pin.Quaternion(R0).coeffs()])
     u = np.concatenate([[0.3, -0.25, 0.1], th * axis])
     q = space.advance(qb, u)
     for sign in (1.0, -1.0):
