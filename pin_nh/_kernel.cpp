@@ -60,6 +60,45 @@ struct Contact {
   double bx, by, bz, hn, nx, ny;                         // skate
 };
 
+// A = L Lᵀ (A read from its upper triangle) into the lower triangle of L (same size as A, allocated); false when A is not
+// positive definite, and then L's diagonal from the failing column on is NaN, so that every
+// solve with it gives NaN. Plain loops: the matrices here are a few rows wide, where a general
+// factorization spends more on its set-up than on the arithmetic.
+bool cholesky(const Eigen::MatrixXd& A, Eigen::MatrixXd& L) {
+  const Eigen::Index n = A.rows();
+  for (Eigen::Index j = 0; j < n; ++j) {
+    double d = A(j, j);
+    for (Eigen::Index k = 0; k < j; ++k) d -= L(j, k) * L(j, k);
+    if (!(d > 0.0)) {
+      for (Eigen::Index i = j; i < n; ++i) L(i, i) = std::numeric_limits<double>::quiet_NaN();
+      return false;
+    }
+    d = std::sqrt(d);
+    L(j, j) = d;
+    for (Eigen::Index i = j + 1; i < n; ++i) {
+      double x = A(j, i);  // the upper triangle, which Pinocchio's M always holds
+      for (Eigen::Index k = 0; k < j; ++k) x -= L(i, k) * L(j, k);
+      L(i, j) = x / d;
+    }
+  }
+  return true;
+}
+
+// x ← (L Lᵀ)⁻¹ x for one column x of n entries.
+void cholesky_solve(const Eigen::MatrixXd& L, double* x) {
+  const Eigen::Index n = L.rows();
+  for (Eigen::Index i = 0; i < n; ++i) {
+    double s = x[i];
+    for (Eigen::Index k = 0; k < i; ++k) s -= L(i, k) * x[k];
+    x[i] = s / L(i, i);
+  }
+  for (Eigen::Index i = n - 1; i >= 0; --i) {
+    double s = x[i];
+    for (Eigen::Index k = i + 1; k < n; ++k) s -= L(k, i) * x[k];
+    x[i] = s / L(i, i);
+  }
+}
+
 // A numpy array's memory, kept exported for the kernel's lifetime (the array cannot be resized).
 class Buffer {
  public:
@@ -84,7 +123,8 @@ class Buffer {
 
 class Kernel {
  public:
-  Kernel(bp::object model, bp::object data, bp::object B, bp::object drift, bp::list contacts)
+  Kernel(bp::object model, bp::object data, bp::object B, bp::object drift, bp::list contacts,
+         const std::string& terms = "auto")
       : model_obj_(model), data_obj_(data),
         model_(bp::extract<const Model&>(model)()), data_(bp::extract<Data&>(data)()) {
     const int nv = model_.nv;
@@ -128,6 +168,17 @@ class Kernel {
       contacts_.push_back(con);
       m_ += rows_per_.back();
     }
+    for (pin::JointIndex i = 1; i < static_cast<pin::JointIndex>(model_.njoints); ++i) {
+      const pin::Inertia& I = model_.inertias[i];
+      if (I.mass() != 0.0 || !I.inertia().data().isZero(0.0)) massive_.push_back(i);
+    }
+    // the body sum costs about nv² per massive body, the CRBA about a joint's worth per joint
+    body_sum_ = terms == "bodies" || (terms == "auto" && 2 * massive_.size() <= static_cast<std::size_t>(model_.njoints - 1) &&
+                                      massive_.size() * static_cast<std::size_t>(nv) <= 4 * static_cast<std::size_t>(model_.njoints - 1));
+    if (terms != "auto" && terms != "bodies" && terms != "crba")
+      throw std::invalid_argument("terms must be 'auto', 'crba' or 'bodies', got '" + terms + "'");
+    Jb_.setZero(6, nv);
+    IJ_.setZero(6, nv);
     B_.attach(B, static_cast<Py_ssize_t>(m_) * nv, "B");
     drift_.attach(drift, m_, "drift");
     J_.setZero(6, nv);
@@ -137,6 +188,8 @@ class Kernel {
   }
 
   int rows() const { return m_; }
+  // how M and b are computed: "bodies" (body sums) or "crba" (CRBA and RNEA)
+  std::string terms() const { return body_sum_ ? "bodies" : "crba"; }
   int failed() const { return failed_; }
 
   // The kept (linearly independent) rows, as indices into B; none kept: no constraint acts.
@@ -148,6 +201,7 @@ class Kernel {
       if (r < 0 || r >= m_) throw std::invalid_argument("kept row index out of range");
       kept.push_back(r);
     }
+    if (kept == kept_) return;  // the same rows: the factors and the last multipliers stay
     kept_.swap(kept);
     resize_kept();
   }
@@ -155,6 +209,7 @@ class Kernel {
   // B at the kinematics in data (joint placements and Jacobians); false (and failed() = index of
   // the contact) when a wheel lies flat or a blade is vertical.
   bool fill_B() {
+    factored_ = false;
     Eigen::Map<RowMatrix> B(B_.data(), m_, model_.nv);
     int row = 0;
     for (std::size_t k = 0; k < contacts_.size(); ++k) {
@@ -191,14 +246,52 @@ class Kernel {
     }
   }
 
-  // Joint Jacobians (and M) at q, then B.
+  // Joint Jacobians (and M) at q, then B. The world-convention CRBA leaves the placements and
+  // the joint Jacobians in data as it goes, so with M it is one pass.
   bool positions(const VectorIn& q, bool with_M) {
-    pin::computeJointJacobians(model_, data_, q);
-    if (with_M) {
-      pin::crba(model_, data_, q, pin::Convention::LOCAL);
+    if (with_M && !body_sum_) {
+      pin::crba(model_, data_, q, pin::Convention::WORLD);
       symmetrize();
+    } else {
+      pin::computeJointJacobians(model_, data_, q);
+      if (with_M) body_mass_matrix();
     }
     return fill_B();
+  }
+
+  // M = Σ Jᵢᵀ Iᵢ Jᵢ over the bodies that have inertia (world frame), from the Jacobians in data.
+  // Cheaper than the CRBA when few of the joints carry mass: the virtual joints (x, y, heading,
+  // lean) of a wheel's minimal coordinates have massless links.
+  void body_mass_matrix() {
+    data_.M.setZero();
+    for (const pin::JointIndex i : massive_) {
+      body_jacobian(i);
+      IJ_.noalias() = data_.oMi[i].act(model_.inertias[i]).matrix() * Jb_;
+      data_.M.noalias() += Jb_.transpose() * IJ_;
+    }
+  }
+
+  // b = C(q, v) v + g(q) = Σ Jᵢᵀ fᵢ, fᵢ = Iᵢ (aᵢ - Xᵢ⁻¹ g) + vᵢ ×* Iᵢ vᵢ the body's own inertial
+  // force (world frame), from the placements, velocities and bias accelerations in data.
+  void body_bias_forces() {
+    data_.nle.setZero();
+    const pin::Motion g(model_.gravity);
+    for (const pin::JointIndex i : massive_) {
+      const pin::Inertia& I = model_.inertias[i];
+      const pin::Force f = I * (data_.a[i] - data_.oMi[i].actInv(g)) + data_.v[i].cross(I * data_.v[i]);
+      body_jacobian(i);
+      data_.nle.noalias() += Jb_.transpose() * data_.oMi[i].act(f).toVector();
+    }
+  }
+
+  // The world-frame Jacobian of joint i's body in Jb_ (its supporting joints' columns of data.J).
+  void body_jacobian(pin::JointIndex i) {
+    Jb_.setZero();
+    for (const pin::JointIndex j : model_.supports[i]) {
+      if (j == 0) continue;
+      const int iv = model_.idx_vs[j], n = model_.nvs[j];
+      Jb_.middleCols(iv, n) = data_.J.middleCols(iv, n);
+    }
   }
 
   // Eq. 1-2 (and Eq. 3 with gamma > 0) at (q, v) for the applied forces tau: (a, power), power NaN
@@ -206,19 +299,24 @@ class Kernel {
   // Jacobians and B of q.
   bp::object rhs(const VectorIn& q, const VectorIn& v, const VectorIn& tau, bool reuse, double gamma) {
     double power;
+    factored_ = false;  // Python may have changed data since: factor again
     if (!rhs_core(q, v, tau, reuse, gamma, power)) return bp::object();
     return bp::make_tuple(Vector(data_.ddq), power);
   }
 
   // rhs without Python objects: a in data.ddq, false when a contact is degenerate.
   bool rhs_core(const VectorIn& q, const VectorIn& v, const VectorIn& tau, bool reuse, double gamma, double& power) {
-    if (reuse) {
-      pin::nonLinearEffects(model_, data_, q, v);
-      pin::forwardKinematics(model_, data_, q, v, zero_);
+    if (body_sum_) {
+      pin::forwardKinematics(model_, data_, q, v, zero_);  // placements, velocities, bias accelerations
+      if (!reuse) {
+        pin::computeJointJacobians(model_, data_);
+        body_mass_matrix();
+        if (!fill_B()) return false;
+      }
+      body_bias_forces();
     } else {
-      pin::computeAllTerms(model_, data_, q, v);
-      symmetrize();
-      if (!fill_B()) return false;
+      if (!reuse && !positions(q, true)) return false;
+      velocities(q, v);
     }
     fill_drift();
     if (kept_.empty()) {  // rank 0: unconstrained
@@ -229,13 +327,41 @@ class Kernel {
     }
     gather();
     if (gamma != 0.0) dk_.noalias() += gamma * (Bk_ * v);
-    pin::forwardDynamics(model_, data_, tau, Bk_, dk_, 0.0);
-    // a non-finite acceleration (singular KKT system: the kept rows stopped being independent)
-    // is reported through a NaN power, which the caller tests with one float comparison
-    power = data_.ddq.allFinite() ? tau.dot(v) + data_.lambda_c.dot(Bk_ * v)
-                                  : std::numeric_limits<double>::quiet_NaN();
-    lam_ = data_.lambda_c;
+    factor();
+    // a = M⁻¹(τ - b) + M⁻¹Bᵀλ with B a = -dk: λ = S⁻¹(-dk - B M⁻¹(τ - b)), S = B M⁻¹ Bᵀ
+    data_.ddq = tau - data_.nle;
+    cholesky_solve(LM_, data_.ddq.data());
+    lam_.noalias() = -dk_ - Bk_ * data_.ddq;
+    cholesky_solve(LS_, lam_.data());
+    data_.ddq.noalias() += Y_ * lam_;
+    // a singular KKT system (the kept rows stopped being independent) is reported through a NaN
+    // power, which the caller tests with one float comparison
+    const bool ok = factored_ok_ && data_.ddq.allFinite();
+    power = ok ? tau.dot(v) + lam_.dot(Bk_ * v) : std::numeric_limits<double>::quiet_NaN();
     return true;
+  }
+
+  // The velocities, the bias accelerations (zero joint acceleration) and b = C(q, v) v + g(q) in
+  // data.nle, from one RNEA pass at (q, v, 0) after positions(q): RNEA carries gravity in its
+  // accelerations (a_gf = a - X⁻¹ g), taken out here for the drift.
+  void velocities(const VectorIn& q, const VectorIn& v) {
+    pin::rnea(model_, data_, q, v, zero_);
+    data_.nle = data_.tau;
+    const pin::Motion g(model_.gravity);
+    for (pin::JointIndex i = 1; i < static_cast<pin::JointIndex>(model_.njoints); ++i)
+      data_.a[i] = data_.a_gf[i] + data_.oMi[i].actInv(g);
+  }
+
+  // The Cholesky factors of M and of S = B M⁻¹ Bᵀ on the kept rows, and Y = M⁻¹ Bᵀ, at the M and B
+  // in data: computed once per configuration, shared by the right-hand side and the projection.
+  void factor() {
+    if (factored_) return;
+    factored_ok_ = cholesky(data_.M, LM_);
+    Y_ = Bk_.transpose();
+    for (Eigen::Index j = 0; j < Y_.cols(); ++j) cholesky_solve(LM_, Y_.col(j).data());
+    S_.noalias() = Bk_.lazyProduct(Y_);
+    factored_ok_ = cholesky(S_, LS_) && factored_ok_;
+    factored_ = true;
   }
 
   // Multipliers of the kept rows at the last rhs, Pinocchio's sign (M a + b = τ + Bᵀ λ_pin).
@@ -292,6 +418,7 @@ class Kernel {
   // None when a contact is degenerate. reuse: data already holds M, the Jacobians and B of q.
   bp::object project(const VectorIn& q, const VectorIn& v, bool reuse) {
     double full;
+    factored_ = false;  // Python may have changed data since: factor again
     if (!project_core(q, v, reuse, full)) return bp::object();
     if (kept_.empty()) return bp::make_tuple(Vector(v), 0.0, 0.0);
     return bp::make_tuple(Vector(data_.dq_after), full, (data_.dq_after - v).norm());
@@ -305,7 +432,12 @@ class Kernel {
       return true;
     }
     gather();
-    pin::impulseDynamics(model_, data_, v, Bk_, 0.0, 0.0);
+    factor();
+    // ṽ = v - M⁻¹Bᵀ S⁻¹ B v: the inelastic impulse that stops every kept row
+    mu_.noalias() = Bk_ * v;
+    cholesky_solve(LS_, mu_.data());
+    data_.dq_after = v;
+    data_.dq_after.noalias() -= Y_ * mu_;
     Eigen::Map<RowMatrix> B(B_.data(), m_, model_.nv);
     full = (B * data_.dq_after).norm();
     return true;
@@ -315,8 +447,16 @@ class Kernel {
   friend class Loop;  // the compiled loop (_loop.hpp) drives the kernel without Python objects
 
   void resize_kept() {
-    Bk_.setZero(static_cast<Eigen::Index>(kept_.size()), model_.nv);
-    dk_.setZero(static_cast<Eigen::Index>(kept_.size()));
+    const Eigen::Index k = static_cast<Eigen::Index>(kept_.size());
+    Bk_.setZero(k, model_.nv);
+    dk_.setZero(k);
+    lam_.setZero(k);
+    mu_.setZero(k);
+    Y_.setZero(model_.nv, k);
+    S_.setZero(k, k);
+    LM_.setZero(model_.nv, model_.nv);
+    LS_.setZero(k, k);
+    factored_ = false;
   }
 
   void symmetrize() { data_.M.triangularView<Eigen::StrictlyLower>() = data_.M.transpose().triangularView<Eigen::StrictlyLower>(); }
@@ -483,9 +623,14 @@ class Kernel {
   int m_ = 0;
   int failed_ = -1;
   Buffer B_, drift_;
-  pin::Data::Matrix6x J_;
-  Eigen::MatrixXd Bk_;
-  Vector dk_, zero_, lam_;
+  pin::Data::Matrix6x J_, Jb_, IJ_;
+  std::vector<pin::JointIndex> massive_;  // joints whose body has inertia
+  bool body_sum_ = false;                 // M and b by body sums, not CRBA and RNEA
+  Eigen::MatrixXd Bk_, Y_, S_;
+  Vector dk_, zero_, lam_, mu_;
+  Eigen::MatrixXd LM_, LS_;  // Cholesky factors of M and S = B M⁻¹ Bᵀ (lower triangles)
+  bool factored_ = false;     // LM_, Y_, LS_ belong to the M and B in data
+  bool factored_ok_ = false;  // both were positive definite
 };
 
 }  // namespace
@@ -499,8 +644,9 @@ BOOST_PYTHON_MODULE(_kernel) {
   bp::scope().attr("source_sha256") = PIN_NH_KERNEL_SOURCE_SHA256;  // of this file, set by setup.py
   bp::class_<Kernel, boost::noncopyable>(
       "Kernel", "Fused rhs / projection of a ConstrainedSystem with rolling, mecanum, sphere and skate contacts.",
-      bp::init<bp::object, bp::object, bp::object, bp::object, bp::list>(
-          bp::args("self", "model", "data", "B", "drift", "contacts")))
+      bp::init<bp::object, bp::object, bp::object, bp::object, bp::list, bp::optional<std::string>>(
+          bp::args("self", "model", "data", "B", "drift", "contacts", "terms")))
+      .add_property("terms", &Kernel::terms)
       .add_property("rows", &Kernel::rows)
       .add_property("failed", &Kernel::failed)
       .def("set_rows", &Kernel::set_rows, bp::args("self", "rows"))

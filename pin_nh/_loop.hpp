@@ -453,6 +453,9 @@ class Loop {
       stack_.resize(depth);
     }
     tau_.setZero(nv);
+    for (Vector* w : {&du_, &vi_, &ai_, &kq_, &bq_, &ba_, &vn_}) w->setZero(nv);
+    q1_.setZero(nq);
+    qi_.setZero(nq);
     const int st = integ_ == RK4 || integ_ == AB3 ? 4 : 1;
     Kq_.setZero(st, nv);
     Ka_.setZero(st, nv);
@@ -723,41 +726,40 @@ class Loop {
     static const double b1[1] = {1.0};
     const int st = integ_ == EULER ? 1 : 4;
     const double* b = st == 1 ? b1 : b4;
-    const int nv = model_.nv;
+    // the stage vectors are members (du_, vi_, ai_, kq_, bq_, ba_, q1_): no allocation per step
     Kq_.row(0) = v_;
     if (!first) {
-      Vector a(nv);
-      rhs(t_, q_, qgen_, v_, a, Kp_[0]);
-      Ka_.row(0) = a;
+      rhs(t_, q_, qgen_, v_, ai_, Kp_[0]);
+      Ka_.row(0) = ai_;
     }
-    Vector du(nv), vi(nv), ai(nv), kq(nv);
     for (int i = 1; i < st; ++i) {
-      du.setZero();
-      vi.setZero();
+      du_.setZero();
+      vi_.setZero();
       for (int j = 0; j < i; ++j) {
-        du += A[i][j] * Kq_.row(j).transpose();
-        vi += A[i][j] * Ka_.row(j).transpose();
+        du_ += A[i][j] * Kq_.row(j).transpose();
+        vi_ += A[i][j] * Ka_.row(j).transpose();
       }
-      du *= h;
-      vi = v_ + h * vi;
+      du_ *= h;
+      vi_ = v_ + h * vi_;
       long gi;
-      advance(q_, du, qi_, gi);
-      rhs(t_ + c[i] * h, qi_, gi, vi, ai, Kp_[i]);
-      Ka_.row(i) = ai;
-      chart_.chart_velocity(q_, qi_, vi, kq);
-      Kq_.row(i) = kq;
+      advance(q_, du_, qi_, gi);
+      rhs(t_ + c[i] * h, qi_, gi, vi_, ai_, Kp_[i]);
+      Ka_.row(i) = ai_;
+      chart_.chart_velocity(q_, qi_, vi_, kq_);
+      Kq_.row(i) = kq_;
     }
-    Vector bq = Vector::Zero(nv), ba = Vector::Zero(nv);
+    bq_.setZero();
+    ba_.setZero();
     double bp_ = 0.0;
     for (int i = 0; i < st; ++i) {
-      bq += b[i] * Kq_.row(i).transpose();
-      ba += b[i] * Ka_.row(i).transpose();
+      bq_ += b[i] * Kq_.row(i).transpose();
+      ba_ += b[i] * Ka_.row(i).transpose();
       bp_ += b[i] * Kp_[i];
     }
-    Vector q1;
-    advance(q_, h * bq, q1, qgen_);
-    q_.swap(q1);
-    v_ = v_ + h * ba;
+    bq_ *= h;
+    advance(q_, bq_, q1_, qgen_);
+    q_.swap(q1_);
+    v_ += h * ba_;
     w_ = w_ + h * bp_;
   }
 
@@ -820,7 +822,7 @@ class Loop {
     ++nstep_;
     t_ = final ? t_end_ : t0_ + nstep_ * h;
     if (stab_ < VELOCITY_CORRECTION) return;
-    Vector vn;
+    Vector& vn = vn_;
     double n;
     project(t_, q_, qgen_, v_, vn, n);
     ++corrections_;
@@ -910,6 +912,7 @@ class Loop {
   // the state and the integrator's own
   double t_, w_;
   Vector q_, v_, qi_, tau_;
+  Vector du_, vi_, ai_, kq_, bq_, ba_, q1_, vn_;  // rk_advance's and step's work vectors
   long nstep_, nfev_, since_, steps_ = 0;
   long gen_ = 0, qgen_ = 0;
   bool at_valid_ = false, at_M_ = false;

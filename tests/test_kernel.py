@@ -158,3 +158,52 @@ def test_cli_version_names_the_versions_and_the_kernel(capsys):
     assert exc.value.code == 0
     out = " ".join(capsys.readouterr().out.split())        # argparse wraps the line
     assert f"pinocchio {pin.__version__}" in out and f"kernel: {compiled.status()}" in out
+
+
+@pytest.mark.usefixtures("compiled_kernel")
+@pytest.mark.parametrize("name", ["rolling_disk", "rolling_wheel", "tiago_base", "benchmark_bicycle"])
+def test_body_sums_give_the_crba_mass_matrix_and_the_rnea_bias(name, rng):
+    """M and b = C v + g by sums over the bodies that have inertia (the kernel's choice for models
+    whose virtual joints carry no mass) against Pinocchio's CRBA and RNEA, both forced on one model."""
+    system = get_scene(name).system(kernel="compiled")
+    specs = [c.kernel_spec() for c in system.constraints]
+    model, data = system.model, system.data
+    kernels = {terms: compiled._kernel.Kernel(model, data, system.B, system.drift, specs, terms)
+               for terms in ("bodies", "crba")}
+    assert {k.terms for k in kernels.values()} == {"bodies", "crba"}
+    for _ in range(3):
+        q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
+        v, tau = rng.normal(size=model.nv), rng.normal(size=model.nv)
+        M = pin.crba(model, pin.Data(model), q)
+        M = np.triu(M) + np.triu(M, 1).T
+        b = pin.nonLinearEffects(model, pin.Data(model), q, v)
+        for terms, k in kernels.items():
+            if k.rhs(q, v, tau, False, 0.0) is None:
+                continue                              # a degenerate contact at this random q
+            np.testing.assert_allclose(data.M, M, atol=1e-13 * (1 + np.abs(M).max()), err_msg=terms)
+            np.testing.assert_allclose(data.nle, b, atol=1e-13 * (1 + np.abs(b).max()), err_msg=terms)
+
+
+@pytest.mark.usefixtures("compiled_kernel")
+def test_the_kernel_picks_body_sums_only_where_few_joints_carry_mass():
+    assert get_scene("rolling_disk").system().backend.kernel.terms == "bodies"   # one body on five joints
+    assert get_scene("tiago_base").system().backend.kernel.terms == "crba"
+    with pytest.raises(ValueError, match="terms must be"):
+        s = get_scene("rolling_disk").system()
+        compiled._kernel.Kernel(s.model, s.data, s.B, s.drift, [c.kernel_spec() for c in s.constraints], "aba")
+
+
+@pytest.mark.usefixtures("compiled_kernel")
+def test_multipliers_survive_a_row_check_that_keeps_the_rows():
+    """A row check that keeps the same rows leaves the last right-hand side's multipliers (the
+    contact forces of the outputs are read after one)."""
+    scene = get_scene("benchmark_bicycle")
+    fast, ref = scene.system(kernel="compiled"), scene.system(kernel="python")
+    t, q, v = 0.0, scene.q0, scene.v0
+    for s in (fast, ref):
+        s.select_rows(t, q, start=True)
+        s.rhs(t, q, v)
+        assert not s.select_rows()
+    assert np.abs(ref.lam).max() > 1.0
+    np.testing.assert_allclose(fast.lam, ref.lam, atol=1e-11 * np.abs(ref.lam).max())
+    np.testing.assert_allclose(fast.multipliers(t, q, v), ref.multipliers(t, q, v), atol=1e-10)
