@@ -456,26 +456,31 @@ def disk_contact_rate(geo: DiskContact, a, r, vC, adot):
 
 def disk_rates(geo: DiskContact, a, r, vC, adot):
     """:func:`disk_contact_rate` on sequences of floats, as tuples (the hot path)."""
-    _, d, n, _, _ = geo.floats
+    _, (d0, d1, d2), (n0, n1, n2), _, _ = geo.floats
     k = geo.k
-
-    def Q(x):                               # (I - d dᵀ) x / k
-        dx = d[0] * x[0] + d[1] * x[1] + d[2] * x[2]
-        return ((x[0] - d[0] * dx) / k, (x[1] - d[1] * dx) / k, (x[2] - d[2] * dx) / k)
-    nad, na = n[0] * adot[0] + n[1] * adot[1] + n[2] * adot[2], n[0] * a[0] + n[1] * a[1] + n[2] * a[2]
-    q = Q([nad * ai + na * bi for ai, bi in zip(a, adot)])
-    b = [vi + r * qi for vi, qi in zip(vC, q)]
+    a0, a1, a2 = a
+    e0, e1, e2 = adot
+    nad, na = n0 * e0 + n1 * e1 + n2 * e2, n0 * a0 + n1 * a1 + n2 * a2
+    x0, x1, x2 = nad * a0 + na * e0, nad * a1 + na * e1, nad * a2 + na * e2
+    dx = d0 * x0 + d1 * x1 + d2 * x2                  # Q x = (I - d dᵀ) x / k
+    b0, b1, b2 = vC[0] + r * ((x0 - d0 * dx) / k), vC[1] + r * ((x1 - d1 * dx) / k), vC[2] + r * ((x2 - d2 * dx) / k)
     if geo.loc is None:
-        return tuple(b), (0.0, 0.0, 0.0)
-    cx, cy = _dn_columns(geo.loc)
+        return (b0, b1, b2), (0.0, 0.0, 0.0)
+    (cx0, cx1, cx2), (cy0, cy1, cy2) = _dn_columns(geo.loc)
     # (I + r M) ṗ = b with M = Q Pₐ Dn, whose z column is zero: a 2 x 2 system for ṗx, ṗy, then ṗz
-    mx, my = (Q([ci - ai * (ca) for ci, ai in zip(c, a)]) for c, ca in
-              ((cx, cx[0] * a[0] + cx[1] * a[1] + cx[2] * a[2]), (cy, cy[0] * a[0] + cy[1] * a[1] + cy[2] * a[2])))
-    A00, A01, A10, A11 = 1.0 + r * mx[0], r * my[0], r * mx[1], 1.0 + r * my[1]
+    ca = cx0 * a0 + cx1 * a1 + cx2 * a2
+    y0, y1, y2 = cx0 - a0 * ca, cx1 - a1 * ca, cx2 - a2 * ca
+    dy = d0 * y0 + d1 * y1 + d2 * y2
+    mx0, mx1, mx2 = (y0 - d0 * dy) / k, (y1 - d1 * dy) / k, (y2 - d2 * dy) / k
+    ca = cy0 * a0 + cy1 * a1 + cy2 * a2
+    y0, y1, y2 = cy0 - a0 * ca, cy1 - a1 * ca, cy2 - a2 * ca
+    dy = d0 * y0 + d1 * y1 + d2 * y2
+    my0, my1, my2 = (y0 - d0 * dy) / k, (y1 - d1 * dy) / k, (y2 - d2 * dy) / k
+    A00, A01, A10, A11 = 1.0 + r * mx0, r * my0, r * mx1, 1.0 + r * my1
     det = A00 * A11 - A01 * A10
-    px, py = (b[0] * A11 - A01 * b[1]) / det, (A00 * b[1] - A10 * b[0]) / det
-    pz = b[2] - r * (mx[2] * px + my[2] * py)
-    return (px, py, pz), tuple(u * px + v * py for u, v in zip(cx, cy))
+    px, py = (b0 * A11 - A01 * b1) / det, (A00 * b1 - A10 * b0) / det
+    pz = b2 - r * (mx2 * px + my2 * py)
+    return (px, py, pz), (cx0 * px + cy0 * py, cx1 * px + cy1 * py, cx2 * px + cy2 * py)
 
 
 @dataclass
@@ -599,11 +604,17 @@ def ground_from_scene(table, base=Path(".")) -> Ground:
 # --- rows of a contact point on the ground ------------------------------------------------------
 def disk_frame_rate(geo: DiskContact, a, adot, ndot):
     """(ṫ₁, ṫ₂) of the disk's tangents t₁ = a × n / k, t₂ = n × t₁ for the rates ȧ, ṅ (tuples)."""
-    _, _, n, t1, _ = geo.floats
-    w = [u + v for u, v in zip(_cross(adot, n), _cross(a, ndot))]
-    tw, k = t1[0] * w[0] + t1[1] * w[1] + t1[2] * w[2], geo.k
-    t1d = ((w[0] - t1[0] * tw) / k, (w[1] - t1[1] * tw) / k, (w[2] - t1[2] * tw) / k)
-    return t1d, tuple(u + v for u, v in zip(_cross(ndot, t1), _cross(n, t1d)))
+    _, _, (n0, n1, n2), (s0, s1, s2), _ = geo.floats
+    a0, a1, a2 = a
+    e0, e1, e2 = adot
+    m0, m1, m2 = ndot
+    w0 = (e1 * n2 - e2 * n1) + (a1 * m2 - a2 * m1)          # w = ȧ × n + a × ṅ
+    w1 = (e2 * n0 - e0 * n2) + (a2 * m0 - a0 * m2)
+    w2 = (e0 * n1 - e1 * n0) + (a0 * m1 - a1 * m0)
+    tw, k = s0 * w0 + s1 * w1 + s2 * w2, geo.k
+    u0, u1, u2 = (w0 - s0 * tw) / k, (w1 - s1 * tw) / k, (w2 - s2 * tw) / k
+    return (u0, u1, u2), ((m1 * s2 - m2 * s1) + (n1 * u2 - n2 * u1), (m2 * s0 - m0 * s2) + (n2 * u0 - n0 * u2),
+                          (m0 * s1 - m1 * s0) + (n0 * u1 - n1 * u0))
 
 
 def contact_rows(s, frame) -> np.ndarray:
@@ -618,11 +629,15 @@ def contact_drift(s, sdot, frame, frame_dot, vel, acc) -> list:
     over the body (ṡ, not ω × s) and a frame that turns (ėᵢ): eᵢᵀ (a_C + α × s + ω × ṡ) +
     ėᵢᵀ (v_C + ω × s); ``vel``, ``acc`` are the body's twist and classical acceleration
     [linear; angular] at C in world axes (sequences of floats)."""
-    w = vel[3:]
-    g = [x + y + z for x, y, z in zip(acc[:3], _cross(acc[3:], s), _cross(w, sdot))]
-    u = [x + y for x, y in zip(vel[:3], _cross(w, s))]
-    return [e[0] * g[0] + e[1] * g[1] + e[2] * g[2] + f[0] * u[0] + f[1] * u[1] + f[2] * u[2]
-            for e, f in zip(frame, frame_dot)]
+    s0, s1, s2 = s
+    r0, r1, r2 = sdot
+    v0, v1, v2, w0, w1, w2 = vel
+    c0, c1, c2, b0, b1, b2 = acc
+    g0 = c0 + (b1 * s2 - b2 * s1) + (w1 * r2 - w2 * r1)
+    g1 = c1 + (b2 * s0 - b0 * s2) + (w2 * r0 - w0 * r2)
+    g2 = c2 + (b0 * s1 - b1 * s0) + (w0 * r1 - w1 * r0)
+    u0, u1, u2 = v0 + (w1 * s2 - w2 * s1), v1 + (w2 * s0 - w0 * s2), v2 + (w0 * s1 - w1 * s0)
+    return [e[0] * g0 + e[1] * g1 + e[2] * g2 + f[0] * u0 + f[1] * u1 + f[2] * u2 for e, f in zip(frame, frame_dot)]
 
 
 def tangent_frame(n):
