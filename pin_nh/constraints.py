@@ -328,20 +328,22 @@ class RollingContact(GroundContact):
 
     # --- on a ground other than flat (GroundContact) ---
     def _contact(self, model, data):
-        """The disk's contact on the ground at (r - ρ); s = (r - ρ) d - ρ n; its gap less ρ (the
-        last one is kept: heights and rows at one q share it)."""
+        """The disk's contact on the ground at (r - ρ); s = (r - ρ) d - ρ n; its gap less ρ. The
+        last one is kept, keyed on the wheel's centre and axle (what it is a function of, the
+        ground being fixed): heights and rows at one q share it, any other placement solves again."""
         oMi = data.oMi[self.jid]
-        C, a, rho = oMi.translation, oMi.rotation @ self.axle, self.tire_radius
-        key, last = (C.tobytes(), a.tobytes()), self._last_contact
+        C = oMi.translation
+        key, last = (C.tolist(), (oMi.rotation @ self.axle).tolist()), self._last_contact
         if last is None or last[0] != key:      # Newton's method from the last contact's direction
-            geo = disk_contact(self.ground, C, a, self.radius - rho, self.name,
+            (cx, cy, cz), a, rho = key[0], key[1], self.tire_radius
+            geo = disk_contact(self.ground, key[0], a, self.radius - rho, self.name,
                                guess=None if last is None else last[1][0].floats[1])
+            (px, py, pz), _, (nx, ny, nz), _, _ = geo.floats
             if rho:
                 geo.gap -= rho
-            p, _, n, _, _ = geo.floats
-            self._last_contact = (key, (geo, tuple(pi - rho * ni - ci for pi, ni, ci in zip(p, n, C.tolist())),
-                                        C.copy()))
-        return self._last_contact[1]
+                px, py, pz = px - rho * nx, py - rho * ny, pz - rho * nz
+            self._last_contact = last = (key, (geo, (px - cx, py - cy, pz - cz), C.copy()))
+        return last[1]
 
     def _jacobian(self, model, data):
         return pin.getJointJacobian(model, data, self.jid, LWA)

@@ -374,7 +374,7 @@ def disk_contact(ground, C, a, r, where="disk", guess=None) -> DiskContact:
     the rim point where z - h(x, y) is least (stationary with a positive second derivative).
     ``guess``: a radius direction near the answer (the previous contact's d) to start Newton's
     method from, instead of the direction under C."""
-    cl, al = [float(x) for x in C], [float(x) for x in a]
+    cl, al = list(map(float, C)), list(map(float, a))
     if guess is not None and not ground.is_plane:
         try:
             return _disk_contact(ground, cl, al, r, guess, where)
@@ -387,18 +387,21 @@ def _disk_contact(ground, cl, al, r, guess, where):
     """:func:`disk_contact` for C, a given as lists of floats."""
     if ground.is_plane or guess is None:
         loc = ground.local(cl[0], cl[1])
-        t1, t2, d, k = _disk_frame(al, _unit_normal(loc), where)
+        if guess is None and not ground.is_plane:
+            guess = _disk_frame(al, _unit_normal(loc), where)[2]
     if ground.is_plane:             # h is affine: its value at p from its value under C
-        p = [c + r * di for c, di in zip(cl, d)]
+        n = _unit_normal(loc)
+        t1, t2, d, k = _disk_frame(al, n, where)
+        p = (cl[0] + r * d[0], cl[1] + r * d[1], cl[2] + r * d[2])
         h = loc[0] + loc[1] * (p[0] - cl[0]) + loc[2] * (p[1] - cl[1])
         at = None
     else:
-        loc = at = _rim_newton(ground, cl, al, r, d if guess is None else guess, where)   # at the lowest point
-        t1, t2, d, k = _disk_frame(al, _unit_normal(loc), where)
-        p = [c + r * di for c, di in zip(cl, d)]
+        loc = at = _rim_newton(ground, cl, al, r, guess, where)   # at the lowest point
+        n = _unit_normal(loc)
+        t1, t2, d, k = _disk_frame(al, n, where)
+        p = (cl[0] + r * d[0], cl[1] + r * d[1], cl[2] + r * d[2])
         h = loc[0]
-    n = _unit_normal(loc)
-    return DiskContact((tuple(p), d, n, t1, t2), k, at, (p[2] - h) * n[2])
+    return DiskContact((p, d, n, t1, t2), k, at, (p[2] - h) * n[2])
 
 
 def _rim_newton(ground, C, a, r, u, where):
@@ -620,8 +623,8 @@ def disk_frame_rate(geo: DiskContact, a, adot, ndot):
 def contact_rows(s, frame) -> np.ndarray:
     """T (k x 6) with T [v_C; ω] = eᵢᵀ (v_C + ω × s) for the rows eᵢ of ``frame`` (k x 3): the
     velocity of the body's material point at C + s along eᵢ (rows [eᵢ, s × eᵢ])."""
-    s = [float(x) for x in s]
-    return np.array([[*e, *_cross(s, e)] for e in frame])
+    s0, s1, s2 = (float(x) for x in s)
+    return np.array([(e0, e1, e2, s1 * e2 - s2 * e1, s2 * e0 - s0 * e2, s0 * e1 - s1 * e0) for e0, e1, e2 in frame])
 
 
 def contact_drift(s, sdot, frame, frame_dot, vel, acc) -> list:
