@@ -213,28 +213,35 @@ class ConstrainedSystem:
         counterpart of Eq. 16: Gauss-Newton steps q ← q ⊕ (-N Bₙᵀ (Bₙ N Bₙᵀ)⁺ (h(q) - target)),
         N = M⁻¹ (``metric="mass"``) or I, minimum-norm for redundant rows (four wheels on one
         chassis), until max |h - target| <= tol. Returns (q, max |h - target| before); q itself
-        when nothing needed correcting.
+        when nothing needed correcting. B (and M) are evaluated at every iterate before its
+        heights, which share the contact geometry of B: the velocity projection that follows at
+        the returned q reuses them.
         """
-        dh = self.holonomic_values(t, q) - target
+        mass = metric == "mass"
+        dh = self._held_heights(t, q, mass) - target
         before = float(np.abs(dh).max()) if dh.size else 0.0
         for _ in range(iterations):
             if not dh.size or np.abs(dh).max() <= tol:
                 break
-            Bn = self.evaluate(t, q)[0][self.holonomic_rows]
-            if metric == "mass":
-                M = pin.crba(self.model, self.data, q)
-                M = np.triu(M) + np.triu(M, 1).T
-                W = np.linalg.solve(M, Bn.T)
+            Bn = self.B[self.holonomic_rows]
+            if mass:                             # M⁻¹ Bₙᵀ by Pinocchio's sparse Cholesky of M(q)
+                pin.cholesky.decompose(self.model, self.data)
+                W = np.column_stack([pin.cholesky.solve(self.model, self.data, row) for row in Bn])
             else:
                 W = Bn.T
-            self._at = None
             mu = np.linalg.lstsq(Bn @ W, dh, rcond=self.rank_rtol)[0]
             step = W @ mu
             if not np.any(step):                 # the heights cannot move (e.g. a planar root)
                 break
             q = pin.integrate(self.model, q, -step)
-            dh = self.holonomic_values(t, q) - target
+            dh = self._held_heights(t, q, mass) - target
         return q, before
+
+    def _held_heights(self, t, q, with_M):
+        """:meth:`holonomic_values` after B (and M if asked) at q."""
+        if self.holonomic_rows.size:
+            self._positions(q, t, with_M)
+        return self.holonomic_values(t, q)
 
     def mobility(self, t=None, q=None) -> int:
         """nv − rank(B): how many independent velocities the constraints leave (at (q, t) if
