@@ -329,14 +329,15 @@ class RollingContact(GroundContact):
     # --- on a ground other than flat (GroundContact) ---
     def _contact(self, model, data):
         """The disk's contact on the ground at (r - ρ); s = (r - ρ) d - ρ n; its gap less ρ. The
-        last one is kept, keyed on the wheel's centre and axle (what it is a function of, the
-        ground being fixed): heights and rows at one q share it, any other placement solves again."""
+        last one is kept, keyed on the wheel's placement (its centre and axle are what it is a
+        function of, the ground being fixed): heights and rows at one q share it, any other
+        placement solves again."""
         oMi = data.oMi[self.jid]
-        C = oMi.translation
-        key, last = (C.tolist(), (oMi.rotation @ self.axle).tolist()), self._last_contact
+        key, last = oMi.np.tobytes(), self._last_contact
         if last is None or last[0] != key:      # Newton's method from the last contact's direction
-            (cx, cy, cz), a, rho = key[0], key[1], self.tire_radius
-            geo = disk_contact(self.ground, key[0], a, self.radius - rho, self.name,
+            C, rho = oMi.translation, self.tire_radius
+            cx, cy, cz = cl = C.tolist()
+            geo = disk_contact(self.ground, cl, (oMi.rotation @ self.axle).tolist(), self.radius - rho, self.name,
                                guess=None if last is None else last[1][0].floats[1])
             (px, py, pz), _, (nx, ny, nz), _, _ = geo.floats
             if rho:
