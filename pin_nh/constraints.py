@@ -188,14 +188,14 @@ class GroundContact(Constraint):
         J = self._jacobian(model, data)
         frame = self._directions(geo, J)
         np.dot(contact_rows(s, frame), J, out=B)
-        c[:] = 0.0
+        c.fill(0.0)
         self._ggeo = (geo, s, frame, J)
 
     def _fill_drift_ground(self, model, data, drift):
         geo, s, frame, J = self._ggeo
         vel, acc = self._motion(model, data)
-        pdot, frame_dot = self._rates_on_ground(geo, J, vel)
-        drift[:] = contact_drift(s, [u - w for u, w in zip(pdot, vel[:3])], frame, frame_dot, vel, acc)
+        (px, py, pz), frame_dot = self._rates_on_ground(geo, J, vel)
+        drift[:] = contact_drift(s, (px - vel[0], py - vel[1], pz - vel[2]), frame, frame_dot, vel, acc)
 
 
 class RollingContact(GroundContact):

@@ -39,7 +39,7 @@ import math
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg.lapack import dgeqp3
+from scipy.linalg.lapack import dgelsd, dgelsd_lwork, dgeqp3
 
 from .backends.compiled import select
 from .callbacks import Callback, callable_name
@@ -84,6 +84,7 @@ class ConstrainedSystem:
         self.rows = None            # indices of the independent rows in use (None: all)
         self._Bmax = 1.0            # max |B| at the last row selection (scale of the checks)
         self._qr_lwork = {}         # LAPACK workspace of the pivoted QR, per shape of Bᵀ
+        self._ls_lwork = {}         # and of the least squares of the position correction, per size
         self._kept_buf = None
         self.rank = self.m
         self.rank_checks = 0
@@ -229,13 +230,27 @@ class ConstrainedSystem:
                 W = np.column_stack([pin.cholesky.solve(self.model, self.data, row) for row in Bn])
             else:
                 W = Bn.T
-            mu = np.linalg.lstsq(Bn @ W, dh, rcond=self.rank_rtol)[0]
+            mu = self._least_squares(Bn @ W, dh)
             step = W @ mu
             if not np.any(step):                 # the heights cannot move (e.g. a planar root)
                 break
             q = pin.integrate(self.model, q, -step)
             dh = self._held_heights(t, q, mass) - target
         return q, before
+
+    def _least_squares(self, G, b):
+        """The minimum-norm least-squares solution of G x = b for a square G, singular values below
+        ``rank_rtol`` of the largest taken as zero: LAPACK's dgelsd, as ``np.linalg.lstsq`` calls
+        it, without its wrapper (a position correction solves one every step)."""
+        n = G.shape[0]
+        work = self._ls_lwork.get(n)
+        if work is None:
+            lwork, liwork, _ = dgelsd_lwork(n, n, 1, self.rank_rtol)
+            work = self._ls_lwork[n] = (max(1, int(lwork)), max(1, int(liwork)))
+        x, _, _, info = dgelsd(G, b, work[0], work[1], self.rank_rtol)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"dgelsd: {'illegal value in argument ' + str(-info) if info < 0 else 'no convergence'}")
+        return x
 
     def _held_heights(self, t, q, with_M):
         """:meth:`holonomic_values` after B (and M if asked) at q."""

@@ -623,7 +623,7 @@ def disk_frame_rate(geo: DiskContact, a, adot, ndot):
 def contact_rows(s, frame) -> np.ndarray:
     """T (k x 6) with T [v_C; ω] = eᵢᵀ (v_C + ω × s) for the rows eᵢ of ``frame`` (k x 3): the
     velocity of the body's material point at C + s along eᵢ (rows [eᵢ, s × eᵢ])."""
-    s0, s1, s2 = (float(x) for x in s)
+    s0, s1, s2 = s
     return np.array([(e0, e1, e2, s1 * e2 - s2 * e1, s2 * e0 - s0 * e2, s0 * e1 - s1 * e0) for e0, e1, e2 in frame])
 
 

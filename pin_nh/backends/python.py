@@ -104,7 +104,8 @@ class PythonBackend(Backend):
 
     def contact_heights(self, t, q):
         model, data = self.model, self.data
-        pin.forwardKinematics(model, data, q)
+        if not self.system._cached(q, t, False):       # else the placements of q are in data already
+            pin.forwardKinematics(model, data, q)
         return [c.height(model, data) for c in self._contacts]
 
     def conditioning(self, t, q):
