@@ -64,42 +64,75 @@ def undetermined(system, t, q, which, closed=None):
 def contact_outputs(traj, system):
     """The per-contact forces, the ZMP and its margin at the saved states (free flyers with
     contacts that have a normal row); nothing otherwise."""
-    which = force_contacts(system)
-    if not which or not has_free_flyer(system.model) or not len(traj):
-        return
-    n = len(traj)
-    F = np.zeros((n, len(which), 3))
-    Z, margin = np.zeros((n, 2)), np.full(n, -math.inf)
-    loose = {i: 0 for i in which}
-    poly = SupportPolygon(getattr(system, "full", system))
-    closed_at = getattr(system, "closed_at", None)
-    for k in range(n):
-        t, q, v = float(traj.t[k]), traj.q[k], traj.v[k]
-        closed = closed_at(t) if closed_at else None
-        try:
-            lam = system.multipliers(t, q, v)
-            sub = system.subsystem(closed) if closed is not None else system
-            a, _ = sub.rhs(t, q, v)
-        except (ValueError, FloatingPointError, np.linalg.LinAlgError):
-            F, Z, margin = F[:k], Z[:k], margin[:k]     # a state where the run stopped: not evaluated
-            break
-        F[k] = frame_forces(system, lam, which)
+    out = ContactOutputs.of(traj, system)
+    if out is not None:
+        out.finish(traj)
+
+
+class ContactOutputs:
+    """The arrays of :func:`contact_outputs`, gathered state by state: :meth:`add` takes a saved
+    state whose dynamics the caller has just evaluated (``data`` holding its kinematics: the
+    control layer's pass, with the inputs held at that state), :meth:`finish` evaluates the
+    states not added and writes the arrays and the summary."""
+
+    @classmethod
+    def of(cls, traj, system):
+        """The collector for ``traj``, or None when the run has no such outputs."""
+        which = force_contacts(system)
+        if not which or not has_free_flyer(system.model) or not len(traj):
+            return None
+        return cls(traj, system, which)
+
+    def __init__(self, traj, system, which):
+        self.system, self.which = system, which
+        n = len(traj)
+        self.F = np.zeros((n, len(which), 3))
+        self.Z, self.margin = np.zeros((n, 2)), np.full(n, -math.inf)
+        self.done = np.zeros(n, dtype=bool)
+        self.loose = {i: 0 for i in which}
+        self.poly = SupportPolygon(getattr(system, "full", system))
+        self.closed_at = getattr(system, "closed_at", None)
+
+    def add(self, k, t, q, v, a, lam, closed=None):
+        """Saved state k: (t, q, v), its acceleration a and multipliers λ over all rows (the
+        contacts ``closed`` of a UnilateralSystem)."""
+        system, which = self.system, self.which
+        self.F[k] = frame_forces(system, lam, which)
         shut = [i for i in which if closed is None or i in closed]
-        p, margin[k], _ = poly.at(q, v, a, shut)
-        Z[k] = p if p is not None else poly.data.com[0][:2]
+        p, self.margin[k], _ = self.poly.at(q, v, a, shut)
+        self.Z[k] = p if p is not None else self.poly.data.com[0][:2]
         for i in undetermined(system, t, q, which, closed):
-            loose[i] += 1
-    names = [system.constraints[i].name for i in which]
-    traj.extras["contact_frame_forces"] = F
-    traj.extras["zmp"] = Z
-    traj.extras["zmp_margin"] = margin
-    finite = margin[np.isfinite(margin)]
-    traj.summary["contact_forces"] = {
-        "contacts": names, "components": ["forward", "lateral", "normal"],
-        "min_normal": {nm: float(F[:, j, 2].min()) for j, nm in enumerate(names)} if len(F) else {},
-        "max_normal": {nm: float(F[:, j, 2].max()) for j, nm in enumerate(names)} if len(F) else {},
-        "undetermined_states": {system.constraints[i].name: c for i, c in loose.items() if c},
-        "split": "minimum-norm over dependent rows (the total force and moment are determined; the split "
-                 "over the contacts named in undetermined_states is not)",
-        "min_zmp_margin": float(finite.min()) if finite.size else None,
-    }
+            self.loose[i] += 1
+        self.done[k] = True
+
+    def finish(self, traj):
+        system, n = self.system, len(self.done)
+        for k in np.flatnonzero(~self.done):
+            t, q, v = float(traj.t[k]), traj.q[k], traj.v[k]
+            closed = self.closed_at(t) if self.closed_at else None
+            try:
+                lam = system.multipliers(t, q, v)
+                sub = system.subsystem(closed) if closed is not None else system
+                a, _ = sub.rhs(t, q, v)
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+                n = k                  # a state where the run stopped: not evaluated, nor the ones after
+                break
+            self.add(k, t, q, v, a, lam, closed)
+        self._write(traj, self.F[:n], self.Z[:n], self.margin[:n])
+
+    def _write(self, traj, F, Z, margin):
+        system = self.system
+        names = [system.constraints[i].name for i in self.which]
+        traj.extras["contact_frame_forces"] = F
+        traj.extras["zmp"] = Z
+        traj.extras["zmp_margin"] = margin
+        finite = margin[np.isfinite(margin)]
+        traj.summary["contact_forces"] = {
+            "contacts": names, "components": ["forward", "lateral", "normal"],
+            "min_normal": {nm: float(F[:, j, 2].min()) for j, nm in enumerate(names)} if len(F) else {},
+            "max_normal": {nm: float(F[:, j, 2].max()) for j, nm in enumerate(names)} if len(F) else {},
+            "undetermined_states": {system.constraints[i].name: c for i, c in self.loose.items() if c},
+            "split": "minimum-norm over dependent rows (the total force and moment are determined; the split "
+                     "over the contacts named in undetermined_states is not)",
+            "min_zmp_margin": float(finite.min()) if finite.size else None,
+        }

@@ -141,12 +141,14 @@ class ControlLoop:
             x = s.state
             self.integ.set_velocity(s, self.system.project(x.t, x.q, x.v, stab.metric))
 
-    def finish(self, traj, system):
-        """Applied torques, multipliers and odometry at the saved states; summary entries."""
+    def finish(self, traj, system, contacts=None):
+        """Applied torques, multipliers and odometry at the saved states; summary entries.
+        ``contacts``: the run's :class:`~pin_nh.contact_forces.ContactOutputs`, given the
+        states whose dynamics are evaluated here."""
         drive = self.act.drive
         if drive is not None and len(traj) and traj.t[-1] > drive.odometry.history[-1][0]:
             drive.update(traj.t[-1], traj.q[-1])          # the last state is no control instant
-        control_outputs(self, traj, system)
+        control_outputs(self, traj, system, contacts)
 
 
 STABLE_REAL = {"euler": 2.0, "symplectic_euler": 2.0, "rk4": 2.78, "ab3": 0.54}
@@ -222,11 +224,12 @@ def _held_at(history, times, t):
     return history[max(k, 0)][1]
 
 
-def control_outputs(loop, traj, system):
+def control_outputs(loop, traj, system, contacts=None):
     """``inputs`` (N x nv joint torques: actuators, passive torques and servo torques),
     ``servo_targets`` (N x servos, the held velocity targets; the servos in the summary),
     ``contact_forces`` (N x rows, minimum-norm multipliers) and ``odometry`` (N x 3) at the saved
-    states, and the actuation's summary (servo torques checked against the effort limits)."""
+    states, and the actuation's summary (servo torques checked against the effort limits).
+    The dynamics evaluated at a state go to ``contacts`` too (:func:`_multipliers_at`)."""
     act = loop.act
     n, nv = len(traj), system.nv
     inputs, lam = np.zeros((n, nv)), np.zeros((n, system.m))
@@ -249,7 +252,7 @@ def control_outputs(loop, traj, system):
         for j, c in act.saturated.items():
             if c > before.get(j, 0) and i + 1 < n:
                 sat_time[j] = sat_time.get(j, 0.0) + traj.t[i + 1] - t
-        lam[i] = system.multipliers(t, q, v) if system.m and driven else lam[i]
+        lam[i] = _multipliers_at(system, contacts, i, t, q, v) if system.m and driven else lam[i]
         for k in servo_idx:
             for iv, w in system.constraints[k].weights:
                 tau[iv] -= w * lam[i, offs[k]]
@@ -282,6 +285,16 @@ def control_outputs(loop, traj, system):
         if e["exceeded_at"] is not None:
             warnings.append(f"velocity servo on {j!r}: torque {e['max_abs_torque']:.4g} exceeds the effort limit "
                             f"{e['effort']:.4g} at t = {e['exceeded_at']:g}")
+
+
+def _multipliers_at(system, contacts, i, t, q, v):
+    """λ over all rows at the saved state i; with the acceleration of the same evaluation, the
+    state goes to ``contacts`` (the contact outputs) on a system without contact laws."""
+    if contacts is None or getattr(system, "closed_at", None) is not None:
+        return system.multipliers(t, q, v)
+    a, lam = system.dynamics_at(t, q, v)
+    contacts.add(i, t, q, v, a, lam)
+    return lam
 
 
 def _servo_effort(act, system, traj, lam, servo_idx, offs):

@@ -372,13 +372,18 @@ class ConstrainedSystem:
         """Minimum-norm λ over all rows at (t, q, v) (Bᵀλ, the generalized constraint force,
         is the same for every choice of rows): the kept rows' multipliers spread over all rows
         by least squares with the rank tolerance."""
-        self.rhs(t, q, v, gamma)
+        return self.dynamics_at(t, q, v, gamma)[1]
+
+    def dynamics_at(self, t, q, v, gamma=0.0):
+        """(v̇, λ) at (t, q, v) from one right-hand side: the acceleration of :meth:`rhs` and the
+        multipliers of :meth:`multipliers`."""
+        a, _ = self.rhs(t, q, v, gamma)
         if self.m == 0:
-            return np.zeros(0)
+            return a, np.zeros(0)
         B, _, _ = self._kept(c=False, drift=False)
         f = B.T @ self.lam
         lam, *_ = np.linalg.lstsq(self.B.T, f, rcond=self.rank_rtol)
-        return lam
+        return a, lam
 
     # --- velocity projection (Eq. 13-16) -----------------------------------------------
     def project(self, t, q, v, metric="mass"):

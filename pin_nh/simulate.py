@@ -22,7 +22,7 @@ import numpy as np
 from .callbacks import raised_in_user_code
 from .compiled_loop import choose, run_loop
 from .config import RunConfig
-from .contact_forces import contact_outputs
+from .contact_forces import ContactOutputs
 from .diagnostics import run_summary
 from .errors import ConstraintError, InputError
 from .events import attach as attach_events
@@ -215,9 +215,11 @@ def _outputs(traj, system, hook):
     pose = base_pose(system.model, traj.q, unwrap=True)       # the yaw continuous, as odometry's
     if pose is not None:
         traj.extras["base_pose"] = pose
+    contacts = ContactOutputs.of(traj, system)
     if hook is not None:
-        hook.finish(traj, system)
-    contact_outputs(traj, system)
+        hook.finish(traj, system, contacts)    # the control layer's pass evaluates the dynamics at the saved states
+    if contacts is not None:
+        contacts.finish(traj)
 
 
 def _progress_bar(total):
