@@ -227,12 +227,12 @@ class ConstrainedSystem:
             Bn = self.B[self.holonomic_rows]
             if mass:                             # M⁻¹ Bₙᵀ by Pinocchio's sparse Cholesky of M(q)
                 pin.cholesky.decompose(self.model, self.data)
-                W = np.column_stack([pin.cholesky.solve(self.model, self.data, row) for row in Bn])
+                W = pin.cholesky.computeMinv(self.model, self.data) @ Bn.T
             else:
                 W = Bn.T
             mu = self._least_squares(Bn @ W, dh)
             step = W @ mu
-            if not np.any(step):                 # the heights cannot move (e.g. a planar root)
+            if not step.any():                   # the heights cannot move (e.g. a planar root)
                 break
             q = pin.integrate(self.model, q, -step)
             dh = self._held_heights(t, q, mass) - target

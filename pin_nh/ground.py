@@ -374,7 +374,7 @@ def disk_contact(ground, C, a, r, where="disk", guess=None) -> DiskContact:
     the rim point where z - h(x, y) is least (stationary with a positive second derivative).
     ``guess``: a radius direction near the answer (the previous contact's d) to start Newton's
     method from, instead of the direction under C."""
-    cl, al = list(map(float, C)), list(map(float, a))
+    cl, al = (x if type(x) is list else list(map(float, x)) for x in (C, a))    # the hot path passes lists of floats
     if guess is not None and not ground.is_plane:
         try:
             return _disk_contact(ground, cl, al, r, guess, where)
