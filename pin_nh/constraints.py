@@ -136,6 +136,7 @@ class GroundContact(Constraint):
     uses_ground = True     # a scene's [ground] is passed to from_scene
     ground = FLAT
     _last_contact = None   # (key of the body's placement, contact geometry there)
+    _placements = None     # (data, data.oMi)
 
     def _set_ground(self, ground):
         if ground is None:
@@ -332,7 +333,9 @@ class RollingContact(GroundContact):
         last one is kept, keyed on the wheel's placement (its centre and axle are what it is a
         function of, the ground being fixed): heights and rows at one q share it, any other
         placement solves again."""
-        oMi = data.oMi[self.jid]
+        if self._placements is None or self._placements[0] is not data:
+            self._placements = (data, data.oMi)     # the live vector of data's placements, looked up once
+        oMi = self._placements[1][self.jid]
         key, last = oMi.np.tobytes(), self._last_contact
         if last is None or last[0] != key:      # Newton's method from the last contact's direction
             C, rho = oMi.translation, self.tire_radius
