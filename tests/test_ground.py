@@ -295,6 +295,26 @@ def test_rolling_drift_matches_finite_differences(kind):
         assert np.abs(drift - fd).max() <= 1e-7 * max(1.0, np.abs(drift).max())
 
 
+def test_the_kept_contact_follows_the_configuration():
+    """A contact keeps its last geometry: evaluated at one q, then another, then the first again,
+    every height, B and drift is the one a fresh contact computes there (nothing stale), by
+    either route to the heights (after B, or from forward kinematics alone)."""
+    g = GROUNDS["heightfield"]
+    kept, rng = coin_system(g), np.random.default_rng(3)
+    states = [random_coin_state(kept, rng, C_xy=xy) for xy in ((0.3, -0.2), (0.45, -0.1))]
+    for q, v in states + states[:1]:
+        fresh = coin_system(g)
+        expected = fresh.evaluate(0.0, q, v, drift=True)
+        got = kept.evaluate(0.0, q, v, drift=True)
+        for a, b in zip(got, expected):
+            assert np.array_equal(a, b)
+        assert kept.contact_heights(0.0, q) == fresh.contact_heights(0.0, q)
+    q0, q1 = states[0][0], states[1][0]
+    kept.evaluate(0.0, q0)                          # data holds q0: the heights at q1 must not be q0's
+    assert kept.contact_heights(0.0, q1) == coin_system(g).contact_heights(0.0, q1)
+    assert kept.contact_heights(0.0, q1) != coin_system(g).contact_heights(0.0, q0)
+
+
 def test_rolling_drift_across_a_heightfield_cell_boundary():
     g = GROUNDS["heightfield"]
     system = coin_system(g)
@@ -566,3 +586,29 @@ def test_diff_drive_across_a_heightfield_holds_its_constraints(tmp_path):
     assert traj.status == "ok" and traj.q[-1, 0] > 0.3
     assert traj.constraint_residual.max() <= 1e-14
     assert max(np.abs(system.contact_heights(t, q)).max() for t, q in zip(traj.t, traj.q)) <= 1e-14
+
+
+def test_contact_outputs_of_the_control_pass_are_those_of_their_own_pass(tmp_path):
+    """The contact forces and the ZMP at the saved states, taken from the dynamics the control
+    layer's pass evaluates, are the ones a pass of their own computes (driven robot on a
+    heightfield; the inputs are not held, so both evaluate the same dynamics)."""
+    from pin_nh.contact_forces import contact_outputs
+    xs, ys = np.linspace(-1.0, 9.0, 51), np.linspace(-3.0, 3.0, 31)
+    X, _ = np.meshgrid(xs, ys)
+    np.save(tmp_path / "bumps.npy", 0.02 * np.sin(1.3 * X))
+    doc = coin_scene_doc({"type": "heightfield", "file": "bumps.npy", "size": [10.0, 6.0], "origin": [-1.0, -3.0]})
+    doc["initial"]["root"] = [0.0, 0.0, 0.05, 0.0, 0.0, 0.0]
+    doc["inputs"]["velocity"] = {"wheel_left_joint": "5*min(t, 1)", "wheel_right_joint": "5*min(t, 1)"}
+    doc["integrator"] = {"method": "ab3", "dt": 0.005, "T": 0.5, "save_every": 10}
+    scene = pin_nh_load(doc, base=tmp_path)
+    system = scene.system()
+    traj = scene.run(system=system)
+    assert traj.status == "ok" and len(traj) > 5
+    shared = {k: traj.extras.pop(k) for k in ("contact_frame_forces", "zmp", "zmp_margin")}
+    summary = traj.summary.pop("contact_forces")
+    contact_outputs(traj, system)
+    for k, a in shared.items():
+        assert a.shape == traj.extras[k].shape
+        assert np.abs(a - traj.extras[k]).max() <= 1e-9 * max(1.0, np.abs(a).max())
+    assert summary["undetermined_states"] == traj.summary["contact_forces"]["undetermined_states"]
+    assert np.abs(shared["contact_frame_forces"][:, :, 2]).min() > 1.0      # the wheels press: forces were filled
