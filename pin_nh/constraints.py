@@ -366,7 +366,8 @@ class RollingContact(GroundContact):
 
     def _rates_on_ground(self, geo, J, vel):
         a, rho = J[3:, self.iv].tolist(), self.tire_radius
-        adot = cross(vel[3:], a)
+        a0, a1, a2 = a
+        adot = (vel[4] * a2 - vel[5] * a1, vel[5] * a0 - vel[3] * a2, vel[3] * a1 - vel[4] * a0)    # ω × a
         pdot, ndot = disk_rates(geo, a, self.radius - rho, vel[:3], adot)
         t1d, t2d = disk_frame_rate(geo, a, adot, ndot)
         if rho:

@@ -260,7 +260,11 @@ class Heightfield(Ground):
     def _local(self, x, y):
         (dx, dy), cells = self._steps, self._cell_list
         fu, fv = (x - self._x0) / dx, (y - self._y0) / dy
-        i, j = min(int(fu), self._last_i), min(int(fv), self._last_j)
+        i, j = int(fu), int(fv)
+        if i > self._last_i:            # the far edges belong to the last cells
+            i = self._last_i
+        if j > self._last_j:
+            j = self._last_j
         u, v = fu - i, fv - j
         (a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23, a30, a31, a32, a33) = cells[j][i]
         # the polynomials in u of h, ∂h/∂v, ∂²h/∂v² at v: coefficients b (h), c (h_v), e (h_vv)
@@ -436,18 +440,6 @@ def _rim_newton(ground, C, a, r, u, where):
     return ground.local(cx + r * (co * ux + si * wx), cy + r * (co * uy + si * wy))
 
 
-def _dn_columns(loc):
-    """The x and y columns of ∂n/∂p (:func:`_dn`) as tuples."""
-    _, hx, hy, hxx, hxy, hyy = loc
-    s = math.sqrt(1.0 + hx * hx + hy * hy)
-    n0, n1, n2 = -hx / s, -hy / s, 1.0 / s
-    out = []
-    for c0, c1 in ((-hxx, -hxy), (-hxy, -hyy)):
-        nc = n0 * c0 + n1 * c1
-        out.append(((c0 - n0 * nc) / s, (c1 - n1 * nc) / s, -n2 * nc / s))
-    return out
-
-
 def disk_contact_rate(geo: DiskContact, a, r, vC, adot):
     """(ṗ, ṅ): the velocity of the disk's contact point and the rate of the normal there, for
     a centre moving at ``vC`` and an axle turning at ``adot`` (= ω × a). From
@@ -469,7 +461,13 @@ def disk_rates(geo: DiskContact, a, r, vC, adot):
     b0, b1, b2 = vC[0] + r * ((x0 - d0 * dx) / k), vC[1] + r * ((x1 - d1 * dx) / k), vC[2] + r * ((x2 - d2 * dx) / k)
     if geo.loc is None:
         return (b0, b1, b2), (0.0, 0.0, 0.0)
-    (cx0, cx1, cx2), (cy0, cy1, cy2) = _dn_columns(geo.loc)
+    _, hx, hy, hxx, hxy, hyy = geo.loc              # the x and y columns of ∂n/∂p (:func:`_dn`)
+    sn = math.sqrt(1.0 + hx * hx + hy * hy)
+    n0, n1, n2 = -hx / sn, -hy / sn, 1.0 / sn
+    nc = n0 * -hxx + n1 * -hxy
+    cx0, cx1, cx2 = (-hxx - n0 * nc) / sn, (-hxy - n1 * nc) / sn, -n2 * nc / sn
+    nc = n0 * -hxy + n1 * -hyy
+    cy0, cy1, cy2 = (-hxy - n0 * nc) / sn, (-hyy - n1 * nc) / sn, -n2 * nc / sn
     # (I + r M) ṗ = b with M = Q Pₐ Dn, whose z column is zero: a 2 x 2 system for ṗx, ṗy, then ṗz
     ca = cx0 * a0 + cx1 * a1 + cx2 * a2
     y0, y1, y2 = cx0 - a0 * ca, cx1 - a1 * ca, cx2 - a2 * ca
