@@ -341,7 +341,7 @@ class RollingContact(GroundContact):
             C, rho = oMi.translation, self.tire_radius
             cx, cy, cz = cl = C.tolist()
             geo = disk_contact(self.ground, cl, (oMi.rotation @ self.axle).tolist(), self.radius - rho, self.name,
-                               guess=None if last is None else last[1][0].floats[1])
+                               near=None if last is None else last[1][0])
             (px, py, pz), _, (nx, ny, nz), _, _ = geo.floats
             if rho:
                 geo.gap -= rho

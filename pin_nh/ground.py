@@ -42,6 +42,8 @@ from .liegroup import cross as _cross
 NEWTON_TOL = 1e-9       # Newton's method ends after a step this small (it converges quadratically:
                         # the next step would be ~1e-18)
 NEWTON_ITERATIONS = 30
+NEAR = 1e-9             # a start this close (in x and y) to the last contact point takes the local values there,
+                        # to first order (errors ~NEAR² x the third derivatives in the gradient: below round-off)
 _I3 = np.eye(3)
 
 
@@ -373,21 +375,25 @@ def _unit_normal(loc):
     return (-loc[1] / s, -loc[2] / s, 1.0 / s)
 
 
-def disk_contact(ground, C, a, r, where="disk", guess=None) -> DiskContact:
+def disk_contact(ground, C, a, r, where="disk", guess=None, near=None) -> DiskContact:
     """The contact point of the thin disk (centre C, unit axle a, radius r) on ``ground``:
     the rim point where z - h(x, y) is least (stationary with a positive second derivative).
-    ``guess``: a radius direction near the answer (the previous contact's d) to start Newton's
-    method from, instead of the direction under C."""
+    ``guess``: a radius direction near the answer to start Newton's method from, instead of the
+    direction under C; ``near``: the previous contact (a :class:`DiskContact`), whose d is then
+    the guess and whose local values stand in for the ground's at the start when the start lies
+    within :data:`NEAR` of its point (a configuration moved by a position correction's step)."""
     cl, al = (x if type(x) is list else list(map(float, x)) for x in (C, a))    # the hot path passes lists of floats
+    if near is not None:
+        guess = near.floats[1]
     if guess is not None and not ground.is_plane:
         try:
-            return _disk_contact(ground, cl, al, r, guess, where)
+            return _disk_contact(ground, cl, al, r, guess, where, near)
         except ConstraintError:         # a poor guess (a jump since the last contact): start under C
             pass
     return _disk_contact(ground, cl, al, r, None, where)
 
 
-def _disk_contact(ground, cl, al, r, guess, where):
+def _disk_contact(ground, cl, al, r, guess, where, near=None):
     """:func:`disk_contact` for C, a given as lists of floats."""
     if ground.is_plane or guess is None:
         loc = ground.local(cl[0], cl[1])
@@ -400,7 +406,8 @@ def _disk_contact(ground, cl, al, r, guess, where):
         h = loc[0] + loc[1] * (p[0] - cl[0]) + loc[2] * (p[1] - cl[1])
         at = None
     else:
-        loc = at = _rim_newton(ground, cl, al, r, guess, where)   # at the lowest point
+        seed = None if near is None or near.loc is None else (near.floats[0], near.loc)
+        loc = at = _rim_newton(ground, cl, al, r, guess, where, seed)   # at the lowest point
         n = _unit_normal(loc)
         t1, t2, d, k = _disk_frame(al, n, where)
         p = (cl[0] + r * d[0], cl[1] + r * d[1], cl[2] + r * d[2])
@@ -408,10 +415,11 @@ def _disk_contact(ground, cl, al, r, guess, where):
     return DiskContact((p, d, n, t1, t2), k, at, (p[2] - h) * n[2])
 
 
-def _rim_newton(ground, C, a, r, u, where):
+def _rim_newton(ground, C, a, r, u, where, seed=None):
     """The ground's local values at the rim's lowest point: Newton's method on the rim angle θ (d = cos θ u + sin θ w, w = a × u) for
     φ'(θ) = r ∇F·(a × d) = 0, F = z - h; φ'' = r² (a × d)ᵀ ∇²F (a × d) - r ∇F·d. ``u`` (floats) is
-    made a unit vector orthogonal to a first."""
+    made a unit vector orthogonal to a first. ``seed``: (point, local values there) standing in
+    for the ground's values at the start when it lies within :data:`NEAR` of the point."""
     (ax, ay, az), (cx, cy, _) = a, C
     ua = u[0] * ax + u[1] * ay + u[2] * az
     ux, uy, uz = u[0] - ua * ax, u[1] - ua * ay, u[2] - ua * az
@@ -426,7 +434,13 @@ def _rim_newton(ground, C, a, r, u, where):
         dx, dy, dz = co * ux + si * wx, co * uy + si * wy, co * uz + si * wz
         ex, ey, ez = ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx
         px, py = cx + r * dx, cy + r * dy
-        _, hx, hy, hxx, hxy, hyy = ground.local(px, py)
+        if seed is not None and abs(px - seed[0][0]) <= NEAR and abs(py - seed[0][1]) <= NEAR:
+            ox, oy = px - seed[0][0], py - seed[0][1]
+            _, hx, hy, hxx, hxy, hyy = seed[1]
+            hx, hy = hx + hxx * ox + hxy * oy, hy + hxy * ox + hyy * oy
+        else:
+            _, hx, hy, hxx, hxy, hyy = ground.local(px, py)
+        seed = None
         f1 = r * (ez - hx * ex - hy * ey)
         f2 = -r * r * (hxx * ex * ex + 2 * hxy * ex * ey + hyy * ey * ey) - r * (dz - hx * dx - hy * dy)
         if not f2 > 0:
