@@ -249,7 +249,8 @@ class ConstrainedSystem:
             work = self._ls_lwork[n] = (max(1, int(lwork)), max(1, int(liwork)))
         x, _, _, info = dgelsd(G, b, work[0], work[1], self.rank_rtol)
         if info != 0:
-            raise np.linalg.LinAlgError(f"dgelsd: {'illegal value in argument ' + str(-info) if info < 0 else 'no convergence'}")
+            why = f"illegal value in argument {-info}" if info < 0 else "no convergence"
+            raise np.linalg.LinAlgError(f"dgelsd: {why}")
         return x
 
     def _held_heights(self, t, q, with_M):
