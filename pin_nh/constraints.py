@@ -136,6 +136,7 @@ class GroundContact(Constraint):
     uses_ground = True     # a scene's [ground] is passed to from_scene
     ground = FLAT
     _last_contact = None   # (key of the body's placement, contact geometry there)
+    _placements = None     # (data, data.oMi)
 
     def _set_ground(self, ground):
         if ground is None:
@@ -188,14 +189,14 @@ class GroundContact(Constraint):
         J = self._jacobian(model, data)
         frame = self._directions(geo, J)
         np.dot(contact_rows(s, frame), J, out=B)
-        c[:] = 0.0
+        c.fill(0.0)
         self._ggeo = (geo, s, frame, J)
 
     def _fill_drift_ground(self, model, data, drift):
         geo, s, frame, J = self._ggeo
         vel, acc = self._motion(model, data)
-        pdot, frame_dot = self._rates_on_ground(geo, J, vel)
-        drift[:] = contact_drift(s, [u - w for u, w in zip(pdot, vel[:3])], frame, frame_dot, vel, acc)
+        (px, py, pz), frame_dot = self._rates_on_ground(geo, J, vel)
+        drift[:] = contact_drift(s, (px - vel[0], py - vel[1], pz - vel[2]), frame, frame_dot, vel, acc)
 
 
 class RollingContact(GroundContact):
@@ -328,20 +329,25 @@ class RollingContact(GroundContact):
 
     # --- on a ground other than flat (GroundContact) ---
     def _contact(self, model, data):
-        """The disk's contact on the ground at (r - ρ); s = (r - ρ) d - ρ n; its gap less ρ (the
-        last one is kept: heights and rows at one q share it)."""
-        oMi = data.oMi[self.jid]
-        C, a, rho = oMi.translation, oMi.rotation @ self.axle, self.tire_radius
-        key, last = (C.tobytes(), a.tobytes()), self._last_contact
+        """The disk's contact on the ground at (r - ρ); s = (r - ρ) d - ρ n; its gap less ρ. The
+        last one is kept, keyed on the wheel's placement (its centre and axle are what it is a
+        function of, the ground being fixed): heights and rows at one q share it, any other
+        placement solves again."""
+        if self._placements is None or self._placements[0] is not data:
+            self._placements = (data, data.oMi)     # the live vector of data's placements, looked up once
+        oMi = self._placements[1][self.jid]
+        key, last = oMi.np.tobytes(), self._last_contact
         if last is None or last[0] != key:      # Newton's method from the last contact's direction
-            geo = disk_contact(self.ground, C, a, self.radius - rho, self.name,
-                               guess=None if last is None else last[1][0].floats[1])
+            C, rho = oMi.translation, self.tire_radius
+            cx, cy, cz = cl = C.tolist()
+            geo = disk_contact(self.ground, cl, (oMi.rotation @ self.axle).tolist(), self.radius - rho, self.name,
+                               near=None if last is None else last[1][0])
+            (px, py, pz), _, (nx, ny, nz), _, _ = geo.floats
             if rho:
                 geo.gap -= rho
-            p, _, n, _, _ = geo.floats
-            self._last_contact = (key, (geo, tuple(pi - rho * ni - ci for pi, ni, ci in zip(p, n, C.tolist())),
-                                        C.copy()))
-        return self._last_contact[1]
+                px, py, pz = px - rho * nx, py - rho * ny, pz - rho * nz
+            self._last_contact = last = (key, (geo, (px - cx, py - cy, pz - cz), C.copy()))
+        return last[1]
 
     def _jacobian(self, model, data):
         return pin.getJointJacobian(model, data, self.jid, LWA)
@@ -360,7 +366,8 @@ class RollingContact(GroundContact):
 
     def _rates_on_ground(self, geo, J, vel):
         a, rho = J[3:, self.iv].tolist(), self.tire_radius
-        adot = cross(vel[3:], a)
+        a0, a1, a2 = a
+        adot = (vel[4] * a2 - vel[5] * a1, vel[5] * a0 - vel[3] * a2, vel[3] * a1 - vel[4] * a0)    # ω × a
         pdot, ndot = disk_rates(geo, a, self.radius - rho, vel[:3], adot)
         t1d, t2d = disk_frame_rate(geo, a, adot, ndot)
         if rho:

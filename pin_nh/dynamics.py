@@ -39,7 +39,7 @@ import math
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg.lapack import dgeqp3
+from scipy.linalg.lapack import dgelsd, dgelsd_lwork, dgeqp3
 
 from .backends.compiled import select
 from .callbacks import Callback, callable_name
@@ -84,6 +84,7 @@ class ConstrainedSystem:
         self.rows = None            # indices of the independent rows in use (None: all)
         self._Bmax = 1.0            # max |B| at the last row selection (scale of the checks)
         self._qr_lwork = {}         # LAPACK workspace of the pivoted QR, per shape of Bᵀ
+        self._ls_lwork = {}         # and of the least squares of the position correction, per size
         self._kept_buf = None
         self.rank = self.m
         self.rank_checks = 0
@@ -213,28 +214,50 @@ class ConstrainedSystem:
         counterpart of Eq. 16: Gauss-Newton steps q ← q ⊕ (-N Bₙᵀ (Bₙ N Bₙᵀ)⁺ (h(q) - target)),
         N = M⁻¹ (``metric="mass"``) or I, minimum-norm for redundant rows (four wheels on one
         chassis), until max |h - target| <= tol. Returns (q, max |h - target| before); q itself
-        when nothing needed correcting.
+        when nothing needed correcting. B (and M) are evaluated at every iterate before its
+        heights, which share the contact geometry of B: the velocity projection that follows at
+        the returned q reuses them.
         """
-        dh = self.holonomic_values(t, q) - target
+        mass = metric == "mass"
+        dh = self._held_heights(t, q, mass) - target
         before = float(np.abs(dh).max()) if dh.size else 0.0
         for _ in range(iterations):
             if not dh.size or np.abs(dh).max() <= tol:
                 break
-            Bn = self.evaluate(t, q)[0][self.holonomic_rows]
-            if metric == "mass":
-                M = pin.crba(self.model, self.data, q)
-                M = np.triu(M) + np.triu(M, 1).T
-                W = np.linalg.solve(M, Bn.T)
+            Bn = self.B[self.holonomic_rows]
+            if mass:                             # M⁻¹ Bₙᵀ by Pinocchio's sparse Cholesky of M(q)
+                pin.cholesky.decompose(self.model, self.data)
+                W = pin.cholesky.computeMinv(self.model, self.data) @ Bn.T
             else:
                 W = Bn.T
-            self._at = None
-            mu = np.linalg.lstsq(Bn @ W, dh, rcond=self.rank_rtol)[0]
+            mu = self._least_squares(Bn @ W, dh)
             step = W @ mu
-            if not np.any(step):                 # the heights cannot move (e.g. a planar root)
+            if not step.any():                   # the heights cannot move (e.g. a planar root)
                 break
             q = pin.integrate(self.model, q, -step)
-            dh = self.holonomic_values(t, q) - target
+            dh = self._held_heights(t, q, mass) - target
         return q, before
+
+    def _least_squares(self, G, b):
+        """The minimum-norm least-squares solution of G x = b for a square G, singular values below
+        ``rank_rtol`` of the largest taken as zero: LAPACK's dgelsd, as ``np.linalg.lstsq`` calls
+        it, without its wrapper (a position correction solves one every step)."""
+        n = G.shape[0]
+        work = self._ls_lwork.get(n)
+        if work is None:
+            lwork, liwork, _ = dgelsd_lwork(n, n, 1, self.rank_rtol)
+            work = self._ls_lwork[n] = (max(1, int(lwork)), max(1, int(liwork)))
+        x, _, _, info = dgelsd(G, b, work[0], work[1], self.rank_rtol)
+        if info != 0:
+            why = f"illegal value in argument {-info}" if info < 0 else "no convergence"
+            raise np.linalg.LinAlgError(f"dgelsd: {why}")
+        return x
+
+    def _held_heights(self, t, q, with_M):
+        """:meth:`holonomic_values` after B (and M if asked) at q."""
+        if self.holonomic_rows.size:
+            self._positions(q, t, with_M)
+        return self.holonomic_values(t, q)
 
     def mobility(self, t=None, q=None) -> int:
         """nv − rank(B): how many independent velocities the constraints leave (at (q, t) if
@@ -350,13 +373,18 @@ class ConstrainedSystem:
         """Minimum-norm λ over all rows at (t, q, v) (Bᵀλ, the generalized constraint force,
         is the same for every choice of rows): the kept rows' multipliers spread over all rows
         by least squares with the rank tolerance."""
-        self.rhs(t, q, v, gamma)
+        return self.dynamics_at(t, q, v, gamma)[1]
+
+    def dynamics_at(self, t, q, v, gamma=0.0):
+        """(v̇, λ) at (t, q, v) from one right-hand side: the acceleration of :meth:`rhs` and the
+        multipliers of :meth:`multipliers`."""
+        a, _ = self.rhs(t, q, v, gamma)
         if self.m == 0:
-            return np.zeros(0)
+            return a, np.zeros(0)
         B, _, _ = self._kept(c=False, drift=False)
         f = B.T @ self.lam
         lam, *_ = np.linalg.lstsq(self.B.T, f, rcond=self.rank_rtol)
-        return lam
+        return a, lam
 
     # --- velocity projection (Eq. 13-16) -----------------------------------------------
     def project(self, t, q, v, metric="mass"):

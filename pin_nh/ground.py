@@ -42,6 +42,8 @@ from .liegroup import cross as _cross
 NEWTON_TOL = 1e-9       # Newton's method ends after a step this small (it converges quadratically:
                         # the next step would be ~1e-18)
 NEWTON_ITERATIONS = 30
+NEAR = 1e-9             # a start this close (in x and y) to the last contact point takes the local values there,
+                        # to first order (errors ~NEAR² x the third derivatives in the gradient: below round-off)
 _I3 = np.eye(3)
 
 
@@ -260,7 +262,11 @@ class Heightfield(Ground):
     def _local(self, x, y):
         (dx, dy), cells = self._steps, self._cell_list
         fu, fv = (x - self._x0) / dx, (y - self._y0) / dy
-        i, j = min(int(fu), self._last_i), min(int(fv), self._last_j)
+        i, j = int(fu), int(fv)
+        if i > self._last_i:            # the far edges belong to the last cells
+            i = self._last_i
+        if j > self._last_j:
+            j = self._last_j
         u, v = fu - i, fv - j
         (a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23, a30, a31, a32, a33) = cells[j][i]
         # the polynomials in u of h, ∂h/∂v, ∂²h/∂v² at v: coefficients b (h), c (h_v), e (h_vv)
@@ -369,42 +375,51 @@ def _unit_normal(loc):
     return (-loc[1] / s, -loc[2] / s, 1.0 / s)
 
 
-def disk_contact(ground, C, a, r, where="disk", guess=None) -> DiskContact:
+def disk_contact(ground, C, a, r, where="disk", guess=None, near=None) -> DiskContact:
     """The contact point of the thin disk (centre C, unit axle a, radius r) on ``ground``:
     the rim point where z - h(x, y) is least (stationary with a positive second derivative).
-    ``guess``: a radius direction near the answer (the previous contact's d) to start Newton's
-    method from, instead of the direction under C."""
-    cl, al = [float(x) for x in C], [float(x) for x in a]
+    ``guess``: a radius direction near the answer to start Newton's method from, instead of the
+    direction under C; ``near``: the previous contact (a :class:`DiskContact`), whose d is then
+    the guess and whose local values stand in for the ground's at the start when the start lies
+    within :data:`NEAR` of its point (a configuration moved by a position correction's step)."""
+    cl, al = (x if type(x) is list else list(map(float, x)) for x in (C, a))    # the hot path passes lists of floats
+    if near is not None:
+        guess = near.floats[1]
     if guess is not None and not ground.is_plane:
         try:
-            return _disk_contact(ground, cl, al, r, guess, where)
+            return _disk_contact(ground, cl, al, r, guess, where, near)
         except ConstraintError:         # a poor guess (a jump since the last contact): start under C
             pass
     return _disk_contact(ground, cl, al, r, None, where)
 
 
-def _disk_contact(ground, cl, al, r, guess, where):
+def _disk_contact(ground, cl, al, r, guess, where, near=None):
     """:func:`disk_contact` for C, a given as lists of floats."""
     if ground.is_plane or guess is None:
         loc = ground.local(cl[0], cl[1])
-        t1, t2, d, k = _disk_frame(al, _unit_normal(loc), where)
+        if guess is None and not ground.is_plane:
+            guess = _disk_frame(al, _unit_normal(loc), where)[2]
     if ground.is_plane:             # h is affine: its value at p from its value under C
-        p = [c + r * di for c, di in zip(cl, d)]
+        n = _unit_normal(loc)
+        t1, t2, d, k = _disk_frame(al, n, where)
+        p = (cl[0] + r * d[0], cl[1] + r * d[1], cl[2] + r * d[2])
         h = loc[0] + loc[1] * (p[0] - cl[0]) + loc[2] * (p[1] - cl[1])
         at = None
     else:
-        loc = at = _rim_newton(ground, cl, al, r, d if guess is None else guess, where)   # at the lowest point
-        t1, t2, d, k = _disk_frame(al, _unit_normal(loc), where)
-        p = [c + r * di for c, di in zip(cl, d)]
+        seed = None if near is None or near.loc is None else (near.floats[0], near.loc)
+        loc = at = _rim_newton(ground, cl, al, r, guess, where, seed)   # at the lowest point
+        n = _unit_normal(loc)
+        t1, t2, d, k = _disk_frame(al, n, where)
+        p = (cl[0] + r * d[0], cl[1] + r * d[1], cl[2] + r * d[2])
         h = loc[0]
-    n = _unit_normal(loc)
-    return DiskContact((tuple(p), d, n, t1, t2), k, at, (p[2] - h) * n[2])
+    return DiskContact((p, d, n, t1, t2), k, at, (p[2] - h) * n[2])
 
 
-def _rim_newton(ground, C, a, r, u, where):
+def _rim_newton(ground, C, a, r, u, where, seed=None):
     """The ground's local values at the rim's lowest point: Newton's method on the rim angle θ (d = cos θ u + sin θ w, w = a × u) for
     φ'(θ) = r ∇F·(a × d) = 0, F = z - h; φ'' = r² (a × d)ᵀ ∇²F (a × d) - r ∇F·d. ``u`` (floats) is
-    made a unit vector orthogonal to a first."""
+    made a unit vector orthogonal to a first. ``seed``: (point, local values there) standing in
+    for the ground's values at the start when it lies within :data:`NEAR` of the point."""
     (ax, ay, az), (cx, cy, _) = a, C
     ua = u[0] * ax + u[1] * ay + u[2] * az
     ux, uy, uz = u[0] - ua * ax, u[1] - ua * ay, u[2] - ua * az
@@ -419,7 +434,13 @@ def _rim_newton(ground, C, a, r, u, where):
         dx, dy, dz = co * ux + si * wx, co * uy + si * wy, co * uz + si * wz
         ex, ey, ez = ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx
         px, py = cx + r * dx, cy + r * dy
-        _, hx, hy, hxx, hxy, hyy = ground.local(px, py)
+        if seed is not None and abs(px - seed[0][0]) <= NEAR and abs(py - seed[0][1]) <= NEAR:
+            ox, oy = px - seed[0][0], py - seed[0][1]
+            _, hx, hy, hxx, hxy, hyy = seed[1]
+            hx, hy = hx + hxx * ox + hxy * oy, hy + hxy * ox + hyy * oy
+        else:
+            _, hx, hy, hxx, hxy, hyy = ground.local(px, py)
+        seed = None
         f1 = r * (ez - hx * ex - hy * ey)
         f2 = -r * r * (hxx * ex * ex + 2 * hxy * ex * ey + hyy * ey * ey) - r * (dz - hx * dx - hy * dy)
         if not f2 > 0:
@@ -433,18 +454,6 @@ def _rim_newton(ground, C, a, r, u, where):
     return ground.local(cx + r * (co * ux + si * wx), cy + r * (co * uy + si * wy))
 
 
-def _dn_columns(loc):
-    """The x and y columns of ∂n/∂p (:func:`_dn`) as tuples."""
-    _, hx, hy, hxx, hxy, hyy = loc
-    s = math.sqrt(1.0 + hx * hx + hy * hy)
-    n0, n1, n2 = -hx / s, -hy / s, 1.0 / s
-    out = []
-    for c0, c1 in ((-hxx, -hxy), (-hxy, -hyy)):
-        nc = n0 * c0 + n1 * c1
-        out.append(((c0 - n0 * nc) / s, (c1 - n1 * nc) / s, -n2 * nc / s))
-    return out
-
-
 def disk_contact_rate(geo: DiskContact, a, r, vC, adot):
     """(ṗ, ṅ): the velocity of the disk's contact point and the rate of the normal there, for
     a centre moving at ``vC`` and an axle turning at ``adot`` (= ω × a). From
@@ -456,26 +465,37 @@ def disk_contact_rate(geo: DiskContact, a, r, vC, adot):
 
 def disk_rates(geo: DiskContact, a, r, vC, adot):
     """:func:`disk_contact_rate` on sequences of floats, as tuples (the hot path)."""
-    _, d, n, _, _ = geo.floats
+    _, (d0, d1, d2), (n0, n1, n2), _, _ = geo.floats
     k = geo.k
-
-    def Q(x):                               # (I - d dᵀ) x / k
-        dx = d[0] * x[0] + d[1] * x[1] + d[2] * x[2]
-        return ((x[0] - d[0] * dx) / k, (x[1] - d[1] * dx) / k, (x[2] - d[2] * dx) / k)
-    nad, na = n[0] * adot[0] + n[1] * adot[1] + n[2] * adot[2], n[0] * a[0] + n[1] * a[1] + n[2] * a[2]
-    q = Q([nad * ai + na * bi for ai, bi in zip(a, adot)])
-    b = [vi + r * qi for vi, qi in zip(vC, q)]
+    a0, a1, a2 = a
+    e0, e1, e2 = adot
+    nad, na = n0 * e0 + n1 * e1 + n2 * e2, n0 * a0 + n1 * a1 + n2 * a2
+    x0, x1, x2 = nad * a0 + na * e0, nad * a1 + na * e1, nad * a2 + na * e2
+    dx = d0 * x0 + d1 * x1 + d2 * x2                  # Q x = (I - d dᵀ) x / k
+    b0, b1, b2 = vC[0] + r * ((x0 - d0 * dx) / k), vC[1] + r * ((x1 - d1 * dx) / k), vC[2] + r * ((x2 - d2 * dx) / k)
     if geo.loc is None:
-        return tuple(b), (0.0, 0.0, 0.0)
-    cx, cy = _dn_columns(geo.loc)
+        return (b0, b1, b2), (0.0, 0.0, 0.0)
+    _, hx, hy, hxx, hxy, hyy = geo.loc              # the x and y columns of ∂n/∂p (:func:`_dn`)
+    sn = math.sqrt(1.0 + hx * hx + hy * hy)
+    n0, n1, n2 = -hx / sn, -hy / sn, 1.0 / sn
+    nc = n0 * -hxx + n1 * -hxy
+    cx0, cx1, cx2 = (-hxx - n0 * nc) / sn, (-hxy - n1 * nc) / sn, -n2 * nc / sn
+    nc = n0 * -hxy + n1 * -hyy
+    cy0, cy1, cy2 = (-hxy - n0 * nc) / sn, (-hyy - n1 * nc) / sn, -n2 * nc / sn
     # (I + r M) ṗ = b with M = Q Pₐ Dn, whose z column is zero: a 2 x 2 system for ṗx, ṗy, then ṗz
-    mx, my = (Q([ci - ai * (ca) for ci, ai in zip(c, a)]) for c, ca in
-              ((cx, cx[0] * a[0] + cx[1] * a[1] + cx[2] * a[2]), (cy, cy[0] * a[0] + cy[1] * a[1] + cy[2] * a[2])))
-    A00, A01, A10, A11 = 1.0 + r * mx[0], r * my[0], r * mx[1], 1.0 + r * my[1]
+    ca = cx0 * a0 + cx1 * a1 + cx2 * a2
+    y0, y1, y2 = cx0 - a0 * ca, cx1 - a1 * ca, cx2 - a2 * ca
+    dy = d0 * y0 + d1 * y1 + d2 * y2
+    mx0, mx1, mx2 = (y0 - d0 * dy) / k, (y1 - d1 * dy) / k, (y2 - d2 * dy) / k
+    ca = cy0 * a0 + cy1 * a1 + cy2 * a2
+    y0, y1, y2 = cy0 - a0 * ca, cy1 - a1 * ca, cy2 - a2 * ca
+    dy = d0 * y0 + d1 * y1 + d2 * y2
+    my0, my1, my2 = (y0 - d0 * dy) / k, (y1 - d1 * dy) / k, (y2 - d2 * dy) / k
+    A00, A01, A10, A11 = 1.0 + r * mx0, r * my0, r * mx1, 1.0 + r * my1
     det = A00 * A11 - A01 * A10
-    px, py = (b[0] * A11 - A01 * b[1]) / det, (A00 * b[1] - A10 * b[0]) / det
-    pz = b[2] - r * (mx[2] * px + my[2] * py)
-    return (px, py, pz), tuple(u * px + v * py for u, v in zip(cx, cy))
+    px, py = (b0 * A11 - A01 * b1) / det, (A00 * b1 - A10 * b0) / det
+    pz = b2 - r * (mx2 * px + my2 * py)
+    return (px, py, pz), (cx0 * px + cy0 * py, cx1 * px + cy1 * py, cx2 * px + cy2 * py)
 
 
 @dataclass
@@ -599,18 +619,24 @@ def ground_from_scene(table, base=Path(".")) -> Ground:
 # --- rows of a contact point on the ground ------------------------------------------------------
 def disk_frame_rate(geo: DiskContact, a, adot, ndot):
     """(ṫ₁, ṫ₂) of the disk's tangents t₁ = a × n / k, t₂ = n × t₁ for the rates ȧ, ṅ (tuples)."""
-    _, _, n, t1, _ = geo.floats
-    w = [u + v for u, v in zip(_cross(adot, n), _cross(a, ndot))]
-    tw, k = t1[0] * w[0] + t1[1] * w[1] + t1[2] * w[2], geo.k
-    t1d = ((w[0] - t1[0] * tw) / k, (w[1] - t1[1] * tw) / k, (w[2] - t1[2] * tw) / k)
-    return t1d, tuple(u + v for u, v in zip(_cross(ndot, t1), _cross(n, t1d)))
+    _, _, (n0, n1, n2), (s0, s1, s2), _ = geo.floats
+    a0, a1, a2 = a
+    e0, e1, e2 = adot
+    m0, m1, m2 = ndot
+    w0 = (e1 * n2 - e2 * n1) + (a1 * m2 - a2 * m1)          # w = ȧ × n + a × ṅ
+    w1 = (e2 * n0 - e0 * n2) + (a2 * m0 - a0 * m2)
+    w2 = (e0 * n1 - e1 * n0) + (a0 * m1 - a1 * m0)
+    tw, k = s0 * w0 + s1 * w1 + s2 * w2, geo.k
+    u0, u1, u2 = (w0 - s0 * tw) / k, (w1 - s1 * tw) / k, (w2 - s2 * tw) / k
+    return (u0, u1, u2), ((m1 * s2 - m2 * s1) + (n1 * u2 - n2 * u1), (m2 * s0 - m0 * s2) + (n2 * u0 - n0 * u2),
+                          (m0 * s1 - m1 * s0) + (n0 * u1 - n1 * u0))
 
 
 def contact_rows(s, frame) -> np.ndarray:
     """T (k x 6) with T [v_C; ω] = eᵢᵀ (v_C + ω × s) for the rows eᵢ of ``frame`` (k x 3): the
     velocity of the body's material point at C + s along eᵢ (rows [eᵢ, s × eᵢ])."""
-    s = [float(x) for x in s]
-    return np.array([[*e, *_cross(s, e)] for e in frame])
+    s0, s1, s2 = s
+    return np.array([(e0, e1, e2, s1 * e2 - s2 * e1, s2 * e0 - s0 * e2, s0 * e1 - s1 * e0) for e0, e1, e2 in frame])
 
 
 def contact_drift(s, sdot, frame, frame_dot, vel, acc) -> list:
@@ -618,11 +644,15 @@ def contact_drift(s, sdot, frame, frame_dot, vel, acc) -> list:
     over the body (ṡ, not ω × s) and a frame that turns (ėᵢ): eᵢᵀ (a_C + α × s + ω × ṡ) +
     ėᵢᵀ (v_C + ω × s); ``vel``, ``acc`` are the body's twist and classical acceleration
     [linear; angular] at C in world axes (sequences of floats)."""
-    w = vel[3:]
-    g = [x + y + z for x, y, z in zip(acc[:3], _cross(acc[3:], s), _cross(w, sdot))]
-    u = [x + y for x, y in zip(vel[:3], _cross(w, s))]
-    return [e[0] * g[0] + e[1] * g[1] + e[2] * g[2] + f[0] * u[0] + f[1] * u[1] + f[2] * u[2]
-            for e, f in zip(frame, frame_dot)]
+    s0, s1, s2 = s
+    r0, r1, r2 = sdot
+    v0, v1, v2, w0, w1, w2 = vel
+    c0, c1, c2, b0, b1, b2 = acc
+    g0 = c0 + (b1 * s2 - b2 * s1) + (w1 * r2 - w2 * r1)
+    g1 = c1 + (b2 * s0 - b0 * s2) + (w2 * r0 - w0 * r2)
+    g2 = c2 + (b0 * s1 - b1 * s0) + (w0 * r1 - w1 * r0)
+    u0, u1, u2 = v0 + (w1 * s2 - w2 * s1), v1 + (w2 * s0 - w0 * s2), v2 + (w0 * s1 - w1 * s0)
+    return [e[0] * g0 + e[1] * g1 + e[2] * g2 + f[0] * u0 + f[1] * u1 + f[2] * u2 for e, f in zip(frame, frame_dot)]
 
 
 def tangent_frame(n):
