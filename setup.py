@@ -94,15 +94,16 @@ class EditableRootOnPath(editable_wheel):
 
 SOURCE = "pin_nh/_kernel.cpp"
 LOOP = "pin_nh/_loop.hpp"          # the compiled loop, included by _kernel.cpp
+ROWS = "pin_nh/_rows.hpp"          # its row check, included by _loop.hpp
 # compiled in and compared at import with the installed sources: a kernel left over from an older
 # checkout (an editable install not rebuilt) is not used
 _here = Path(__file__).parent
-SOURCE_SHA256 = hashlib.sha256((_here / SOURCE).read_bytes() + (_here / LOOP).read_bytes()).hexdigest()
+SOURCE_SHA256 = hashlib.sha256(b"".join((_here / f).read_bytes() for f in (SOURCE, LOOP, ROWS))).hexdigest()
 
 kernel = Extension(
     "pin_nh._kernel",
     sources=[SOURCE],
-    depends=[LOOP],
+    depends=[LOOP, ROWS],
     language="c++",
     define_macros=[
         # the compile definitions of Pinocchio's CMake targets (pinocchio_headers, pinocchio_default)

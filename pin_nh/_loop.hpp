@@ -10,7 +10,8 @@
 // generation number per configuration, so the kernel calls reuse what the Python loop reuses.
 // Python is entered only for the applied forces when the system has a force function that is not
 // a set of compiled scene expressions (or when one of those cannot be evaluated here), for the
-// QR row selection (ConstrainedSystem.select_rows, at its cadence), every INTERRUPT_EVERY steps
+// QR row selection (ConstrainedSystem.select_rows, at its cadence, when the check of _rows.hpp
+// finds that it would change the rows or the row log), every INTERRUPT_EVERY steps
 // for pending signals (Ctrl-C) and when `run` returns (at the step asked for, or a stop); the GIL
 // is released in between, so loops of independent systems run in parallel threads.
 #include <Python.h>
@@ -19,6 +20,8 @@
 #include <cstring>
 
 #include <pinocchio/algorithm/joint-configuration.hpp>
+
+#include "_rows.hpp"
 
 namespace {
 
@@ -414,6 +417,10 @@ class Loop {
     dropped_rtol_ = get<double>(s, "dropped_row_rtol");
     rank_rtol_ = get<double>(s, "rank_rtol");
     Bmax_ = get<double>(s, "Bmax");
+    if (get<bool>(s, "row_check")) {
+      rows_.start(k_.m_, model_.nv, rank_rtol_);
+      known_support(s["support"]);
+    }
     if (stab_ >= VELOCITY_CORRECTION) {
       corrections_ = get<long>(s, "corrections");
       max_correction_ = get<double>(s, "max_correction");
@@ -508,6 +515,14 @@ class Loop {
   }
   long saved() const { return saved_; }
   long since_check() const { return since_check_; }
+  double Bmax() const { return Bmax_; }
+  // the row checks made here since the last call (each one a select_rows that changed nothing)
+  long take_rank_checks() { return rows_.take_checks(); }
+  // Python selected the rows (at a control instant): its max |B| and the row log's support
+  void selected(double Bmax, bp::object support) {
+    Bmax_ = Bmax;
+    known_support(support);
+  }
   bp::tuple measured() const { return bp::make_tuple(res_, H_); }
   bp::object error() const { return error_; }
   bp::tuple failed_at() const { return bp::make_tuple(fail_t_, fail_q_); }
@@ -548,6 +563,11 @@ class Loop {
     Loop& l_;
     bool taken_;
   };
+
+  void known_support(bp::object rows) {
+    support_.clear();
+    for (bp::ssize_t i = 0; i < bp::len(rows); ++i) support_.push_back(bp::extract<int>(rows[i]));
+  }
 
   // a Python error (KeyboardInterrupt, a force function's exception, a failed row selection):
   // kept for Python to raise at its place in the loop
@@ -623,12 +643,19 @@ class Loop {
     }
   }
 
-  // ConstrainedSystem.select_rows at the state's kinematics; true when the kept rows changed
+  // ConstrainedSystem.select_rows at the state's kinematics; true when the kept rows changed.
+  // Python is called only when the check here finds that it has something to change (_rows.hpp).
   bool reselect(double t, const Vector& q) {
+    if (rows_.same(k_.B_.data(), k_.kept_, support_)) {
+      if (k_.m_ > 0) Bmax_ = rows_.Bmax();
+      since_check_ = 0;
+      return false;
+    }
     WithGil gil(*this);
     try {
       bp::object out = reselect_(t, q);
       Bmax_ = bp::extract<double>(out[1]);
+      known_support(out[2]);
       since_check_ = 0;
       return bp::extract<bool>(out[0]);
     } catch (const bp::error_already_set&) {
@@ -892,6 +919,8 @@ class Loop {
   Data& data_;
   Data aux_;  // for T(q, v) and U(q) as Robot computes them, apart from the kernel's data
   Chart chart_;
+  RowCheck rows_;
+  std::vector<int> support_;  // the row log's support at the last selection (Python's)
   bp::object forces_, reselect_, error_;
   std::vector<Program> programs_;
   std::vector<double> stack_;
@@ -962,7 +991,11 @@ void register_loop() {
       .def("checks", &Loop::checks, bp::args("self"))
       .def("counters", &Loop::counters, bp::args("self"))
       .add_property("saved", &Loop::saved)
+      .def("take_rank_checks", &Loop::take_rank_checks, bp::args("self"))
+      .def("selected", &Loop::selected, bp::args("self", "Bmax", "support"))
+      .add_property("Bmax", &Loop::Bmax)
       .add_property("since_check", &Loop::since_check);
+  register_rows();
 }
 
 }  // namespace

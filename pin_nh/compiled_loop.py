@@ -15,7 +15,10 @@ Python is entered at the start, when the C++ loop returns and for:
   (:func:`pin_nh.expressions.lower`), and Python only where a value there is not finite or
   passes its joint's effort limit (the Python function then words the error or saturates);
 * the row selection (:meth:`~pin_nh.dynamics.ConstrainedSystem.select_rows`, its QR and row
-  log), every ``rank_check_interval`` right-hand sides and on its retries;
+  log), every ``rank_check_interval`` right-hand sides and on its retries - when the C++ check
+  before it (``pin_nh/_rows.hpp``: the same LAPACK QR, the same rank and rows) finds that the
+  kept rows or the row log's dependent rows would change; a check that changes nothing is only
+  counted (``rank_checks``);
 * pending signals (Ctrl-C), every 256 steps.
 
 The C++ loop returns at the control instants of a :class:`~pin_nh.control.ControlLoop` (Python
@@ -104,7 +107,12 @@ def programs(system):
 def _reselect(system, t, q):
     """The row selection of a right-hand side or projection at (q, t), for the C++ loop."""
     system._at = (q, t, True)
-    return system.select_rows(), system._Bmax
+    return (system.select_rows(), *_selection(system))
+
+
+def _selection(system):
+    """What the C++ row check compares with: max |B| and the row log's dependent rows."""
+    return system._Bmax, sorted(system.row_log.support)
 
 
 def _cache(system, q):
@@ -122,7 +130,8 @@ def _settings(system, stab, s, config, nsteps, h_last, mon):
            "escale": mon.escale, "H0": mon.H0, "max_condition": mon.conditioning.threshold,
            "heights": bool(mon.height.contacts), "rank_check_interval": system.rank_check_interval,
            "since_check": system._since_check, "dropped_row_rtol": system.dropped_row_rtol,
-           "rank_rtol": system.rank_rtol, "Bmax": system._Bmax, "vector_space": s.space.vector_space}
+           "rank_rtol": system.rank_rtol, "Bmax": system._Bmax, "vector_space": s.space.vector_space,
+           "row_check": not system.rheonomic, "support": _selection(system)[1]}
     if isinstance(stab, VelocityCorrection):
         out.update(corrections=stab.corrections, max_correction=stab.max_correction,
                    max_correction_t=math.nan if stab.max_correction_t is None else stab.max_correction_t)
@@ -144,6 +153,8 @@ def _sync(loop, s, system, rec, mon):
     at = loop.cache()
     system._at = None if at is None else (q, at[0], at[1])
     system._since_check = loop.since_check
+    system._Bmax = loop.Bmax
+    system.rank_checks += loop.take_rank_checks()
     system.backend._lam = None                    # the multipliers of the loop's last rhs, in the kernel
     for kk, tc, cond_m, cond_g, z in loop.checks():
         if mon.ok:
@@ -207,6 +218,7 @@ def run_loop(system, stab, s, config, nsteps, h_last, fixed, rec, mon, bar=None,
             if hook is not None and k < nsteps and hook.due(k):
                 hook.update(s, stab)
                 loop.resume(s.state.v, getattr(s, "since", 0), _cache(system, s.state.q))
+                loop.selected(*_selection(system))
     except KeyboardInterrupt:         # between two steps of the C++ loop (or in the Python around it)
         x, k = _sync(loop, s, system, rec, mon)
         if mon.ok:
@@ -217,5 +229,6 @@ def run_loop(system, stab, s, config, nsteps, h_last, fixed, rec, mon, bar=None,
             raise
         mon.failed(x, k, exc)
     finally:
+        system.rank_checks += loop.take_rank_checks()
         _counters(loop, stab)
     return x, k

@@ -44,9 +44,10 @@ else:
 
 
 def source_digest(source: Path) -> str:
-    """sha256 of ``_kernel.cpp`` and the ``_loop.hpp`` beside it (setup.py compiles the same in)."""
-    loop = source.with_name("_loop.hpp")
-    return hashlib.sha256(source.read_bytes() + (loop.read_bytes() if loop.is_file() else b"")).hexdigest()
+    """sha256 of ``_kernel.cpp`` and the ``_loop.hpp`` and ``_rows.hpp`` beside it (setup.py
+    compiles the same in)."""
+    parts = [source] + [source.with_name(h) for h in ("_loop.hpp", "_rows.hpp")]
+    return hashlib.sha256(b"".join(p.read_bytes() for p in parts if p.is_file())).hexdigest()
 
 
 def mismatch(module, source: Path) -> str:
