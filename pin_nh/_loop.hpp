@@ -417,6 +417,8 @@ class Loop {
     dropped_rtol_ = get<double>(s, "dropped_row_rtol");
     rank_rtol_ = get<double>(s, "rank_rtol");
     Bmax_ = get<double>(s, "Bmax");
+    main_thread_ = PyThread_get_thread_ident() ==
+                   bp::extract<unsigned long>(bp::import("threading").attr("main_thread")().attr("ident"))();
     if (get<bool>(s, "row_check")) {
       rows_.start(k_.m_, model_.nv, rank_rtol_);
       known_support(s["support"]);
@@ -588,7 +590,10 @@ class Loop {
     throw Stop{DEGENERATE};
   }
 
+  // pending signals (Ctrl-C); Python handles them in its main thread only, so a loop in another
+  // thread (run_many) does not take the GIL for them
   void signals() {
+    if (!main_thread_) return;
     WithGil gil(*this);
     if (PyErr_CheckSignals() != 0) python_error();
   }
@@ -927,7 +932,7 @@ class Loop {
   PyThreadState* ts_ = nullptr;
   Integ integ_;
   Stab stab_;
-  bool mass_, heights_;
+  bool mass_, heights_, main_thread_;
   double gamma_, dt_, h_last_, t0_, t_end_, max_residual_, max_energy_, H0_, max_condition_, dropped_rtol_,
       rank_rtol_, Bmax_;
   long nsteps_, short_last_, save_every_, check_stride_, interval_, since_check_;
