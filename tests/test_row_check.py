@@ -65,6 +65,12 @@ def _counting(monkeypatch):
     return calls
 
 
+def _assert_same_rows_state(sa, sb):
+    """Counts, rows and events exactly; the scale max |B| (index 7) to the trajectories' agreement."""
+    assert sa[:7] + sa[8:] == sb[:7] + sb[8:]
+    assert sb[7] == pytest.approx(sa[7], rel=1e-12)
+
+
 def _rows_state(system):
     return (system.rank_checks, system.rank_changes, system.rank,
             None if system.rows is None else system.rows.tolist(), sorted(system.row_log.support),
@@ -87,7 +93,7 @@ def test_rows_changing_mid_run_match_the_python_loop(monkeypatch):
     (a, sa), (b, sb) = out
     np.testing.assert_allclose(b.q, a.q, rtol=0, atol=1e-12)
     np.testing.assert_allclose(b.v, a.v, rtol=0, atol=1e-12)
-    assert sa == sb
+    _assert_same_rows_state(sa, sb)
     checks, changes = sb[0], sb[1]
     assert changes == 1 and sb[3] is not None and checks > 20
     assert 1 <= len(calls) <= 3                  # the change (and its retries), not every check
@@ -112,5 +118,6 @@ def test_selection_made_at_control_instants_is_known_to_the_check(monkeypatch):
         out.append((tr, _rows_state(system)))
     (a, sa), (b, sb) = out
     np.testing.assert_allclose(b.q, a.q, rtol=0, atol=1e-12)
-    assert sa == sb and sb[0] > 30
+    _assert_same_rows_state(sa, sb)
+    assert sb[0] > 30
     assert len(calls) < sb[0] // 4
