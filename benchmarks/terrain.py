@@ -105,7 +105,9 @@ def cost_per_step(repeat=3):
         return {k: (1e6 * statistics.median(times[k]),) + out[k] for k in runs}
 
 
-def report(out_dir):
+def report(out_dir, repeat=3):
+    out = Path(out_dir) / "terrain.md"
+    out.parent.mkdir(parents=True, exist_ok=True)     # before the runs: a bad --out fails at once
     lines = ["# Terrain: a braked robot on a ramp, a heightfield's cost", "",
              "Written by `python benchmarks/terrain.py`; one run on the machine at hand.", ""]
     status, moved, res, gap = braked_on_ramp()
@@ -121,9 +123,12 @@ def report(out_dir):
         lines.append(f"| MuJoCo | – | not installed ({exc}) |")
     lines += ["", "## Driving straight across a heightfield (4 s, AB3 dt 0.005)", "",
               "| ground | µs per step | max residual | status | backend |", "|---|---|---|---|---|"]
-    for label, (us, r, st, note) in cost_per_step().items():
+    costs = cost_per_step(repeat)
+    for label, (us, r, st, note) in costs.items():
         lines.append(f"| {label} | {us:.0f} | {r:.2g} | {st} | {'compiled' if note == 'compiled' else 'Python'} |")
-    out = Path(out_dir) / "terrain.md"
+    ratio = costs["heightfield"][0] / costs["flat"][0]
+    lines += ["", f"Heightfield over flat ground, medians of {repeat} interleaved runs each: {ratio:.2f} "
+              f"(target ≤ 1.5: {'met' if ratio <= 1.5 else 'NOT met'})."]
     out.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print(out.read_text())
 
@@ -131,4 +136,6 @@ def report(out_dir):
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="benchmarks/results")
-    report(ap.parse_args().out)
+    ap.add_argument("--repeat", type=int, default=3, help="interleaved runs per ground (median)")
+    args = ap.parse_args()
+    report(args.out, args.repeat)
