@@ -231,7 +231,9 @@ def main(argv=None):
                 n = max(200, a.steps // 4)
                 dt, t_step = stable_step_time(sc, n, max(1, a.repeat // 2))
                 t_py = step_time(sc, n, max(1, a.repeat // 2), dt, save_every=100, loop="python")
-                loop = "compiled" if sc.system().backend.name == "compiled" else "python"
+                probe = simulate(sc.system(), sc.q0, sc.v0, T=2 * dt, dt=dt, integrator="ab3",
+                                 stabilizer="velocity_correction")       # the loop step_time's runs take
+                loop = "compiled" if probe.summary["loop"].startswith("compiled") else "python"
                 tau = np.zeros(sc.robot.nv)
                 t_a = aba_time(sc.robot.model, sc.q0, sc.v0, tau, calls=5000, repeat=3)
             except Exception as exc:  # noqa: BLE001 - a scene that cannot run is reported, not fatal
