@@ -428,6 +428,21 @@ class Loop {
       max_correction_ = get<double>(s, "max_correction");
       max_correction_t_ = get<double>(s, "max_correction_t");
     }
+    if (stab_ >= VELOCITY_CORRECTION && s.has_key("height_target")) {  // heights held: a position step
+      const bp::list held = bp::extract<bp::list>(s["held"]), rows = bp::extract<bp::list>(s["holonomic_rows"]);
+      const bp::list target = bp::extract<bp::list>(s["height_target"]);
+      for (long i = 0; i < bp::len(held); ++i) held_.push_back(bp::extract<int>(held[i]));
+      for (long i = 0; i < bp::len(rows); ++i) hrows_.push_back(bp::extract<int>(rows[i]));
+      htarget_.resize(bp::len(target));
+      for (long i = 0; i < bp::len(target); ++i) htarget_[i] = bp::extract<double>(target[i]);
+      if (htarget_.size() != static_cast<Eigen::Index>(held_.size()))
+        throw std::invalid_argument("one height target per held contact");
+      height_tol_ = get<double>(s, "height_tol");
+      height_iterations_ = get<long>(s, "height_iterations");
+      position_corrections_ = get<long>(s, "position_corrections");
+      max_height_correction_ = get<double>(s, "max_height_correction");
+      holding_ = true;
+    }
     if (stab_ == ENERGY) {
       rescale_H0_ = get<double>(s, "rescale_H0");
       rescale_scale_ = get<double>(s, "rescale_scale");
@@ -547,6 +562,8 @@ class Loop {
     d["skipped_at_rest"] = skipped_rest_;
     d["skipped_below_potential"] = skipped_below_;
     d["max_scale_deviation"] = max_scale_dev_;
+    d["position_corrections"] = position_corrections_;
+    d["max_height_correction"] = max_height_correction_;
     return d;
   }
 
@@ -854,6 +871,7 @@ class Loop {
     ++nstep_;
     t_ = final ? t_end_ : t0_ + nstep_ * h;
     if (stab_ < VELOCITY_CORRECTION) return;
+    if (holding_) correct_positions();
     Vector& vn = vn_;
     double n;
     project(t_, q_, qgen_, v_, vn, n);
@@ -864,6 +882,51 @@ class Loop {
     }
     v_.swap(vn);
     if (stab_ == ENERGY) rescale();
+  }
+
+  // ConstrainedSystem.correct_positions, as VelocityCorrection._correct calls it: Gauss-Newton
+  // steps q ← q ⊕ (-N Bₙᵀ (Bₙ N Bₙᵀ)⁺ (h(q) - target)) on the held contact heights, N = M⁻¹ or I,
+  // the pseudo-inverse by an SVD with the rank tolerance (minimum norm for redundant rows)
+  void correct_positions() {
+    const int nv = model_.nv, k = static_cast<int>(hrows_.size());
+    held_heights(dh_);
+    const double before = dh_.size() ? dh_.cwiseAbs().maxCoeff() : 0.0;
+    bool moved = false;
+    for (long it = 0; it < height_iterations_; ++it) {
+      if (dh_.size() == 0 || dh_.cwiseAbs().maxCoeff() <= height_tol_) break;
+      const Eigen::Map<RowMatrix> B(k_.B_.data(), k_.m_, nv);
+      Eigen::MatrixXd Bn(k, nv);
+      for (int i = 0; i < k; ++i) Bn.row(i) = B.row(hrows_[i]);
+      Eigen::MatrixXd W = Bn.transpose();
+      if (mass_) {
+        Eigen::MatrixXd L(nv, nv);
+        cholesky(data_.M, L);
+        for (int j = 0; j < k; ++j) cholesky_solve(L, W.col(j).data());
+      }
+      const Eigen::MatrixXd G = Bn * W;
+      Eigen::JacobiSVD<Eigen::MatrixXd> svd(G, Eigen::ComputeThinU | Eigen::ComputeThinV);
+      svd.setThreshold(rank_rtol_);
+      const Vector step = W * svd.solve(dh_);
+      if (step.isZero(0.0)) break;  // the heights cannot move
+      Vector q1(model_.nq);
+      pin::integrate(model_, q_, -step, q1);
+      q_.swap(q1);
+      qgen_ = ++gen_;
+      moved = true;
+      held_heights(dh_);
+    }
+    if (moved) {
+      ++position_corrections_;
+      max_height_correction_ = std::max(max_height_correction_, before);
+    }
+  }
+
+  // h(q) - target of the held contacts, after B (and M in the mass metric) at q
+  void held_heights(Vector& out) {
+    positions(qgen_, t_, q_, mass_);
+    const Vector z = k_.heights();
+    out.resize(static_cast<Eigen::Index>(held_.size()));
+    for (std::size_t i = 0; i < held_.size(); ++i) out[i] = z[held_[i]] - htarget_[i];
   }
 
   // EnergyRescaling.rescale (no rheonomic rows): v scaled so that H = H0 + W (Eq. 17b)
@@ -947,6 +1010,12 @@ class Loop {
   double t_, w_;
   Vector q_, v_, qi_, tau_;
   Vector du_, vi_, ai_, kq_, bq_, ba_, q1_, vn_;  // rk_advance's and step's work vectors
+  // the held contact heights (VelocityCorrection with normal rows): which, their rows in B, targets
+  bool holding_ = false;
+  std::vector<int> held_, hrows_;
+  Vector htarget_, dh_;
+  double height_tol_ = 0.0, max_height_correction_ = 0.0;
+  long height_iterations_ = 0, position_corrections_ = 0;
   long nstep_, nfev_, since_, steps_ = 0;
   long gen_ = 0, qgen_ = 0;
   bool at_valid_ = false, at_M_ = false;

@@ -41,6 +41,7 @@ import numpy as np
 
 from .backends import compiled
 from .callbacks import raised_in_user_code
+from .dynamics import HEIGHT_ITERATIONS, HEIGHT_TOL
 from .errors import ConstraintError, InputError
 from .integrators import AB3, RK4, AB3State, Euler, SymplecticEuler
 from .monitor import keep_last
@@ -70,8 +71,6 @@ def covers(system, integ, stab) -> str:
         return f"integrator {integ.name} has no compiled loop (euler, symplectic_euler, rk4 and ab3 have)"
     if type(stab) not in STABILIZERS:
         return f"stabilizer {type(stab).__name__} is not one of pin_nh.stabilizers' own"
-    if isinstance(stab, VelocityCorrection) and stab._heights0 is not None:
-        return "contact heights are held by a position correction (normal contact rows)"
     if isinstance(stab, EnergyRescaling) and stab.work is not None:
         return "energy rescaling with a given work W(t)"
     return ""
@@ -135,6 +134,11 @@ def _settings(system, stab, s, config, nsteps, h_last, mon):
     if isinstance(stab, VelocityCorrection):
         out.update(corrections=stab.corrections, max_correction=stab.max_correction,
                    max_correction_t=math.nan if stab.max_correction_t is None else stab.max_correction_t)
+        if stab._heights0 is not None:            # the position step of VelocityCorrection._correct
+            out.update(held=np.flatnonzero(system._held).tolist(), holonomic_rows=system.holonomic_rows.tolist(),
+                       height_target=[float(z) for z in stab._heights0], height_tol=HEIGHT_TOL,
+                       height_iterations=HEIGHT_ITERATIONS, position_corrections=stab.position_corrections,
+                       max_height_correction=stab.max_height_correction)
     if isinstance(stab, EnergyRescaling):
         out.update(rescale_H0=stab.H0, rescale_scale=stab._scale, rest_tol=stab.rest_tol)
     return out
@@ -169,6 +173,8 @@ def _counters(loop, stab):
     if isinstance(stab, VelocityCorrection):
         stab.corrections, stab.max_correction = c["corrections"], c["max_correction"]
         stab.max_correction_t = None if math.isnan(c["max_correction_t"]) else c["max_correction_t"]
+        if stab._heights0 is not None:
+            stab.position_corrections, stab.max_height_correction = c["position_corrections"], c["max_height_correction"]
     if isinstance(stab, EnergyRescaling):
         stab.rescalings, stab.skipped_at_rest = c["rescalings"], c["skipped_at_rest"]
         stab.skipped_below_potential, stab.max_scale_deviation = c["skipped_below_potential"], c["max_scale_deviation"]

@@ -47,6 +47,12 @@ from .errors import InputError
 from .row_log import RowLog
 
 
+# the position step of the velocity correction (correct_positions): heights within HEIGHT_TOL of
+# their targets, in at most HEIGHT_ITERATIONS Gauss-Newton steps (the compiled loop uses the same)
+HEIGHT_TOL = 1e-14
+HEIGHT_ITERATIONS = 3
+
+
 class ConstrainedSystem:
     """A robot, its velocity constraints and its applied forces.
 
@@ -206,7 +212,7 @@ class ConstrainedSystem:
         """Heights of the contact points whose contacts have a normal row, at q."""
         return np.asarray(self.contact_heights(t, q))[self._held]
 
-    def correct_positions(self, t, q, target, metric="mass", tol=1e-14, iterations=3):
+    def correct_positions(self, t, q, target, metric="mass", tol=HEIGHT_TOL, iterations=HEIGHT_ITERATIONS):
         """Bring the heights h(q) of the contact points with a normal row back to ``target``.
 
         The normal rows Bₙ are d/dt of those heights (the rim's lowest point: the envelope

@@ -329,3 +329,24 @@ def test_expression_failures_are_worded_by_python(tmp_path):
     a, b = _both(sc.system, sc.q0, sc.v0, T=1.0, dt=0.01)
     assert a.status != "ok" and "cannot be evaluated" in a.message
     _same(a, b)
+
+
+@pytest.mark.parametrize("metric", ["mass", "euclidean"])
+def test_held_contact_heights_are_corrected_in_cpp_as_in_python(metric):
+    """The bicycle on its free flyer: the normal rows hold both wheels on the ground, and the
+    velocity correction's position step (ConstrainedSystem.correct_positions) runs in the
+    compiled loop, as often (up to round-off at the tolerance) and as far as in the Python loop."""
+    sc = pin_nh.get_scene("benchmark_bicycle")
+    a, b = _both(sc.system, sc.q0, sc.v0, T=2.0, dt=0.002, integrator="rk4", stabilizer="velocity_correction",
+                 metric=metric)
+    assert b.summary["loop"].startswith("compiled") and a.summary["loop"].startswith("python")
+    _same(a, b, tol=1e-14 * abs(a.energy).max())          # the energy is about 2 kJ
+    np.testing.assert_allclose(b.q, a.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.v, a.v, rtol=0, atol=1e-12)
+    ca, cb = a.summary["counters"], b.summary["counters"]
+    assert ca["position_corrections"] > 50                 # the step does work on this run
+    # a step whose heights land within round-off of the tolerance may be corrected in one loop only
+    assert abs(cb["position_corrections"] - ca["position_corrections"]) <= 2
+    assert cb["max_height_correction"] == pytest.approx(ca["max_height_correction"], rel=1e-6)
+    z = np.array([sc.system().holonomic_values(t, q) for t, q in zip(b.t[::50], b.q[::50])])
+    assert np.abs(z).max() <= 1e-13
