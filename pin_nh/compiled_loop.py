@@ -82,12 +82,15 @@ def choose(choice, system, integ, stab):
         raise InputError(f"loop must be one of {', '.join(CHOICES)}, got {choice!r}")
     if choice == "python":
         return False, "python loop chosen (loop='python')"
-    if choice == "auto" and os.environ.get("PIN_NH_LOOP", "auto") == "python":
-        return False, "python loop chosen (PIN_NH_LOOP=python)"
+    if choice == "auto":
+        choice = compiled.environment_choice("PIN_NH_LOOP", CHOICES)
+        if choice == "python":
+            return False, "python loop chosen (PIN_NH_LOOP=python)"
     reason = covers(system, integ, stab)
     if reason:
         if choice == "compiled":
-            raise InputError(f"loop='compiled': {reason}")
+            where = " (from PIN_NH_LOOP)" if os.environ.get("PIN_NH_LOOP") == "compiled" else ""
+            raise InputError(f"loop='compiled'{where}: {reason}")
         return False, f"python loop: {reason}"
     if system.forces is not None and programs(system) is None:
         return True, "compiled (the applied-forces function is called from C++ at every right-hand side)"

@@ -130,7 +130,9 @@ def _build(node, src, joints, lang=_EXPRESSION):
         if node.id in CONSTANTS:
             val = CONSTANTS[node.id]
             return lambda t, q, v: val
-        raise InputError(f"unknown name {node.id!r} in {src!r}; allowed: t, pi, e, {', '.join(FUNCTIONS)}")
+        state = [f"{k}('joint')" for k in STATE] if joints is not None else []
+        raise InputError(f"unknown name {node.id!r} in {src!r}; allowed: "
+                         f"{', '.join([*lang[0], *CONSTANTS, *lang[1], *VARIADIC, 'clip', *state])}")
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
         f = _build(node.operand, src, joints, lang)
         return (lambda t, q, v: -f(t, q, v)) if isinstance(node.op, ast.USub) else f

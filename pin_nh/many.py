@@ -12,10 +12,13 @@ little from the threads. Each run needs its own :class:`~pin_nh.dynamics.Constra
 from __future__ import annotations
 
 import concurrent.futures
+import dataclasses
+import inspect
 import os
 import time
 
-from .errors import InputError
+from .config import RunConfig
+from .errors import InputError, PinNhError
 from .simulate import _clock, simulate
 
 
@@ -30,8 +33,13 @@ def thread_pool(threads):
                                                  thread_name_prefix="pin_nh-run")
 
 
+_SIMULATE_ARGS = list(inspect.signature(simulate).parameters)
+_CONFIG_FIELDS = {f.name for f in dataclasses.fields(RunConfig)}
+
+
 def _task(job):
-    """What one job runs: a callable of no arguments, a scene's run, or simulate(**job)."""
+    """What one job runs: a callable of no arguments, a scene's run, or simulate(**job); the
+    job's settings checked here, before any job runs."""
     if callable(job):
         return job
     if not isinstance(job, dict):
@@ -42,10 +50,31 @@ def _task(job):
         if isinstance(scene, str):
             from .scene import get_scene
             scene = get_scene(scene)
-        return lambda: scene.run(system=job.pop("system", None) or scene.system(), **job)
+        system = job.pop("system", None)
+        scene.config(**job)                               # unknown or bad settings: refused now
+        return lambda: scene.run(system=system or scene.system(), **job)
     if "system" not in job:
         raise InputError("a job needs a 'system' (with 'q0', 'v0', 'T', 'dt', ...) or a 'scene'")
+    unknown = sorted(set(job) - set(_SIMULATE_ARGS))
+    if unknown:
+        raise InputError(f"unknown argument(s) {', '.join(map(repr, unknown))}; simulate() takes "
+                         f"{', '.join(_SIMULATE_ARGS)}")
+    missing = [k for k in ("q0", "v0", "T", "dt") if k not in job]
+    if missing:
+        raise InputError(f"missing {', '.join(map(repr, missing))} (simulate()'s required arguments)")
+    RunConfig(**{k: v for k, v in job.items() if k in _CONFIG_FIELDS})   # bad values: refused now
     return lambda: simulate(**job)
+
+
+def _tasks(jobs):
+    """The jobs' tasks, every job checked before any runs: an error names the job."""
+    out = []
+    for i, job in enumerate(jobs):
+        try:
+            out.append(_task(job))
+        except PinNhError as exc:
+            raise type(exc)(f"job {i}: {exc}") from None
+    return out
 
 
 def run_many(jobs, threads=None, progress=False):
@@ -55,8 +84,10 @@ def run_many(jobs, threads=None, progress=False):
     A job is a dict of :func:`~pin_nh.simulate.simulate`'s arguments (``system``, ``q0``, ``v0``,
     ``T``, ``dt``, ...); or ``{"scene": scene or name, **overrides}`` for ``Scene.run`` on a fresh
     system of the scene; or a callable of no arguments (its result is returned). A system given in
-    two jobs is an InputError (its ``data`` would be shared). The first job that raises raises
-    here, after the jobs already running have finished; Ctrl-C cancels the jobs not yet started.
+    two jobs is an InputError (its ``data`` would be shared). Every job's settings are checked
+    before any job runs (an error names the job). The first job that raises raises here as itself,
+    with a note naming the job, after the jobs already running have finished; Ctrl-C cancels the
+    jobs not yet started.
     """
     jobs = list(jobs)
     seen = {}
@@ -67,8 +98,11 @@ def run_many(jobs, threads=None, progress=False):
                 raise InputError(f"jobs {seen[id(system)]} and {i} share one system; give each job its own "
                                  "(its Pinocchio Data is written by the run)")
             seen[id(system)] = i
-    tasks = [_task(j) for j in jobs]
-    threads = max(1, int(threads or os.cpu_count() or 1))
+    tasks = _tasks(jobs)
+    if threads is None:
+        threads = os.cpu_count() or 1
+    elif isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise InputError(f"threads must be a positive integer (or None: one per core), got {threads!r}")
     bar = None
     if progress:
         import sys
@@ -79,8 +113,12 @@ def run_many(jobs, threads=None, progress=False):
     try:
         futures = [pool.submit(t) for t in tasks]
         out = []
-        for f in futures:
-            out.append(f.result())
+        for i, f in enumerate(futures):
+            try:
+                out.append(f.result())
+            except BaseException as exc:
+                exc.add_note(f"raised by run_many's job {i}")
+                raise
             if bar is not None:
                 bar.update(1)
         return out

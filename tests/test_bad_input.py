@@ -297,3 +297,14 @@ def test_html_output_problems_are_refused_before_the_run(tmp_path, extra, match)
     assert res.returncode == 2
     assert match in res.stderr and "Traceback" not in res.stderr
     assert not (tmp_path / "o" / "trajectory.npz").exists()
+
+
+def test_an_unknown_name_in_a_torque_expression_lists_everything_allowed():
+    doc = {"robot": {"builtin": "rolling_disk"}, "contacts": [{"type": "rolling", "joint": "spin", "radius": 0.3}],
+           "inputs": {"torque": {"spin": "foo*t"}}}
+    with pytest.raises(InputError) as info:
+        load_scene(doc)
+    msg = str(info.value)
+    assert "torque.spin: unknown name 'foo'" in msg
+    for name in ("t", "pi", "sin", "tanh", "min", "max", "clip", "q('joint')", "v('joint')"):
+        assert name in msg.split("allowed: ")[1], name

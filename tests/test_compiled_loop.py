@@ -350,3 +350,51 @@ def test_held_contact_heights_are_corrected_in_cpp_as_in_python(metric):
     assert cb["max_height_correction"] == pytest.approx(ca["max_height_correction"], rel=1e-6)
     z = np.array([sc.system().holonomic_values(t, q) for t, q in zip(b.t[::50], b.q[::50])])
     assert np.abs(z).max() <= 1e-13
+
+
+def test_run_many_checks_every_job_before_running_any():
+    """A bad setting in one job is refused before any job runs, naming the job; an error raised
+    inside a job propagates as itself, with a note naming the job."""
+    sc = pin_nh.get_scene("rolling_disk")
+    ran = []
+
+    def job(**kw):
+        d = {"system": sc.system(), "q0": sc.q0, "v0": sc.v0, "T": 0.05, "dt": 0.01}
+        d.update(kw)
+        return d
+
+    def first():
+        ran.append(1)
+        return "ran"
+
+    cases = [([first, job(dt=-1.0)], r"job 1: dt must be a positive"),
+             ([first, job(intergrator="rk4")], r"job 1: unknown argument\(s\) 'intergrator'; simulate\(\) takes"),
+             ([first, {"system": sc.system(), "q0": sc.q0}], r"job 1: missing 'v0', 'T', 'dt'"),
+             ([first, {"scene": "rolling_disk", "v0": sc.v0}], r"job 1: unknown setting 'v0'")]
+    for jobs, match in cases:
+        with pytest.raises(pin_nh.errors.InputError, match=match):
+            pin_nh.run_many(jobs, threads=2)
+    assert not ran
+    for threads in (0, -2, 1.5, True):
+        with pytest.raises(pin_nh.errors.InputError, match="threads must be a positive integer"):
+            pin_nh.run_many([first], threads=threads)
+
+    def broken():
+        raise ZeroDivisionError("in the user's code")
+
+    with pytest.raises(ZeroDivisionError, match="in the user's code") as info:
+        pin_nh.run_many([first, broken], threads=2)
+    assert "raised by run_many's job 1" in info.value.__notes__
+
+
+def test_loop_and_kernel_environment_variables_are_checked(monkeypatch):
+    sc = pin_nh.get_scene("rolling_disk")
+    for var in ("PIN_NH_LOOP", "PIN_NH_KERNEL"):
+        monkeypatch.setenv(var, "bogus")
+        with pytest.raises(pin_nh.errors.InputError, match=f"environment variable {var}='bogus': expected one of"):
+            sc.run(T=0.02)
+        monkeypatch.delenv(var)
+    monkeypatch.setenv("PIN_NH_LOOP", "compiled")              # a run the compiled loop does not cover
+    with pytest.raises(pin_nh.errors.InputError, match=r"loop='compiled' \(from PIN_NH_LOOP\): integrator"):
+        sc.run(T=0.02, integrator="scipy:RK45")
+    assert sc.run(T=0.02).summary["loop"].startswith("compiled")

@@ -135,6 +135,18 @@ class CompiledBackend(PythonBackend):
         self.kernel.set_rows(range(self.system.m) if rows is None else rows.tolist())
 
 
+def _via_environment(name):
+    return f" (from {name})" if os.environ.get(name) == "compiled" else ""
+
+
+def environment_choice(name, choices):
+    """The value of the environment variable ``name`` ("auto" when unset), one of ``choices``."""
+    value = os.environ.get(name, "auto")
+    if value not in choices:
+        raise InputError(f"environment variable {name}={value!r}: expected one of {', '.join(choices)}")
+    return value
+
+
 def select(system, choice="auto"):
     """``(backend, note)`` for ``system``, chosen once when it is made: the compiled backend and
     "compiled", or the Python backend and why. ``choice``: "auto" (the compiled backend when it
@@ -143,8 +155,10 @@ def select(system, choice="auto"):
         raise InputError(f"kernel must be one of {', '.join(CHOICES)}, got {choice!r}")
     if choice == "python":
         return PythonBackend(system), "python path chosen (kernel='python')"
-    if choice == "auto" and os.environ.get("PIN_NH_KERNEL", "auto") == "python":
-        return PythonBackend(system), "python path chosen (PIN_NH_KERNEL=python)"
+    if choice == "auto":
+        choice = environment_choice("PIN_NH_KERNEL", CHOICES)
+        if choice == "python":
+            return PythonBackend(system), "python path chosen (PIN_NH_KERNEL=python)"
     if system.m == 0:
         return PythonBackend(system), "no constraints (one pin.aba per right-hand side)"
     specs = [c.kernel_spec() for c in system.constraints]
@@ -153,6 +167,6 @@ def select(system, choice="auto"):
               if missing else _why if _kernel is None else "")
     if reason:
         if choice == "compiled":
-            raise InputError(f"kernel='compiled': {reason}")
+            raise InputError(f"kernel='compiled'{_via_environment('PIN_NH_KERNEL')}: {reason}")
         return PythonBackend(system), reason
     return CompiledBackend(system, specs), "compiled"
