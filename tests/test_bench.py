@@ -44,10 +44,14 @@ def test_quick_schema_and_files(quick_wheel):
             assert math.isfinite(p[k]) and p[k] >= 0
         assert len(p["series"]["t"]) == len(p["series"]["residual"]) == len(p["series"]["energy_error"]) <= 201
         assert (p["rtol"] is None) == (p["integrator"] in bench.FIXED_INTEGRATORS)
+        # scipy methods have no compiled loop; the fixed-step runs of the wheel do
+        assert p["loop"].startswith("python loop: integrator scipy") if p["rtol"] is not None \
+            else p["loop"].startswith("compiled"), p["loop"]
     for name in ("report.md", "rolling_wheel_work_precision.png", "rolling_wheel_residual.png",
                  "rolling_wheel_energy.png"):
         assert (out / name).stat().st_size > 0
     assert "What to pick" in (out / "report.md").read_text()
+    assert "run(s) on compiled (backend compiled)" in (out / "report.md").read_text()
 
 
 def test_quick_errors_fall_with_dt_at_the_nominal_order(quick_wheel):
@@ -207,7 +211,7 @@ def test_the_pick_keeps_the_residual_bound_and_states_it(monkeypatch, capsys):
     assert main(["bench", "diff_drive", "--no-peers"]) == 0
     line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("diff_drive:"))
     assert f"‖B v + c‖ <= {report.PICK_RESIDUAL:g}" in line
-    assert "ab3 + vc mass (dt=0.01), 0.020 s" in line and "ab3 + none" not in line
+    assert "ab3 + vc mass (dt=0.01), 20 ms" in line and "ab3 + none" not in line
     md = report.markdown(_results(pts))
     pick_row = next(ln for ln in md.splitlines() if ln.startswith("| 1e-04 |"))
     assert pick_row.split(" | ")[1].startswith("ab3 + vc mass")          # the pick column
@@ -226,7 +230,7 @@ def test_the_pick_says_when_costs_are_within_the_timing_noise():
     assert choice["run"]["line"] == "ab3 + vc mass"
     assert [p["line"] for p in choice["within_noise"]] == ["rk4 + vc mass"]     # 5 % apart; euler 2x
     line = report.pick_line(pts, noise)
-    assert "(within noise: rk4 + vc mass (dt=0.01) 0.021 s)" in line and "euler" not in line
+    assert "(within noise: rk4 + vc mass (dt=0.01) 21 ms)" in line and "euler" not in line
     assert f"timing noise {100 * noise['relative']:.0f} %" in line
     # one timing per run measures no noise, and the line says so instead of calling anything noise
     single = [dict(p, cpu_times_s=[p["cpu_time_s"]], repeats=1) for p in pts]

@@ -36,7 +36,7 @@ def run_point(point: dict) -> dict:
                                  "dt", "rtol", "atol")}
     out.update(status=traj.status, message=traj.message, steps=s["steps"], rhs_evaluations=s["rhs_evaluations"],
                cpu_time_s=float(np.median(cpu)), wall_time_s=float(np.median(wall)), repeats=len(cpu),
-               cpu_times_s=[float(x) for x in cpu],
+               cpu_times_s=[float(x) for x in cpu], loop=s.get("loop"), kernel=s.get("kernel"),
                warnings=sorted({f"{w.category.__name__}: {w.message}" for w in caught}))
     sc = score(system.model, traj, point["reference"])
     idx = downsample(len(traj.t))
