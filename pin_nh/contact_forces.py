@@ -51,7 +51,7 @@ def undetermined(system, t, q, which, closed=None):
     sub = system.subsystem(closed) if closed is not None else system
     cons = sub.constraints
     B, _ = sub.evaluate(t, q)
-    if B.shape[0] == 0:
+    if B.shape[0] == 0 or sub.independent_rows():
         return set()
     U, S, _ = np.linalg.svd(B, full_matrices=True)
     rank = int(np.sum(S > sub.rank_rtol * S[0])) if S.size and S[0] > 0 else 0
@@ -111,9 +111,11 @@ class ContactOutputs:
             t, q, v = float(traj.t[k]), traj.q[k], traj.v[k]
             closed = self.closed_at(t) if self.closed_at else None
             try:
-                lam = system.multipliers(t, q, v)
-                sub = system.subsystem(closed) if closed is not None else system
-                a, _ = sub.rhs(t, q, v)
+                if closed is None:
+                    a, lam = system.dynamics_at(t, q, v)
+                else:
+                    lam = system.multipliers(t, q, v)
+                    a, _ = system.subsystem(closed).rhs(t, q, v)
             except (ValueError, FloatingPointError, np.linalg.LinAlgError):
                 n = k                  # a state where the run stopped: not evaluated, nor the ones after
                 break

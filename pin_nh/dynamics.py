@@ -387,10 +387,20 @@ class ConstrainedSystem:
         a, _ = self.rhs(t, q, v, gamma)
         if self.m == 0:
             return a, np.zeros(0)
+        if self.rows is None and self.independent_rows():
+            return a, self.lam                    # Bᵀλ = f has one solution: the kept rows' own
         B, _, _ = self._kept(c=False, drift=False)
         f = B.T @ self.lam
         lam, *_ = np.linalg.lstsq(self.B.T, f, rcond=self.rank_rtol)
         return a, lam
+
+    def independent_rows(self) -> bool:
+        """Whether the rows of the current B are independent by its singular values (the smallest
+        above ``rank_rtol`` times the largest): then every multiplier is determined."""
+        if self.m > self.nv:
+            return False
+        s = np.linalg.svd(self.B, compute_uv=False)
+        return bool(s.size and s[-1] > self.rank_rtol * s[0])
 
     # --- velocity projection (Eq. 13-16) -----------------------------------------------
     def project(self, t, q, v, metric="mass"):

@@ -69,12 +69,12 @@ def _segment_distance(p, a, b):
     return math.hypot(p[0] - a[0] - s * ax, p[1] - a[1] - s * ay)
 
 
-def margin(p, points):
+def margin(p, points, H=None):
     """Signed distance from p to the boundary of the convex hull of ``points`` (> 0 inside);
-    -inf without a point or without p."""
+    -inf without a point or without p. ``H``: that hull, if the caller has it."""
     if p is None or not len(points):
         return -math.inf
-    H = hull(points)
+    H = hull(points) if H is None else H
     if len(H) == 1:
         return -math.hypot(p[0] - H[0][0], p[1] - H[0][1])
     edges = list(zip(H, H[1:] + H[:1])) if len(H) > 2 else [(H[0], H[1])]
@@ -103,4 +103,5 @@ class SupportPolygon:
         closed, at v̇ = a."""
         p, _ = zmp(self.model, self.data, q, v, a)
         pts = self.points(q, which)
-        return p, margin(p, pts), len(hull(pts)) > 2
+        H = hull(pts)
+        return p, margin(p, pts, H), len(H) > 2

@@ -121,3 +121,18 @@ def test_selection_made_at_control_instants_is_known_to_the_check(monkeypatch):
     _assert_same_rows_state(sa, sb)
     assert sb[0] > 30
     assert len(calls) < sb[0] // 4
+
+
+def test_multipliers_with_independent_rows_are_the_kept_rows_own():
+    """dynamics_at skips the least-squares spread when every row is kept and independent: the same
+    λ as the spread (one solution), and the spread still runs where rows are dependent."""
+    for sc, dependent in ((pin_nh.get_scene("benchmark_bicycle"), False), (_free_car(), True)):
+        system = sc.system()
+        t, q, v = 0.0, sc.q0, sc.v0
+        system.select_rows(t, q, start=True)
+        a, lam = system.dynamics_at(t, q, v)
+        assert system.independent_rows() is (not dependent)
+        B = system._kept(c=False, drift=False)[0]
+        spread, *_ = np.linalg.lstsq(system.B.T, B.T @ system.lam, rcond=system.rank_rtol)
+        np.testing.assert_allclose(lam, spread, atol=1e-10 * np.abs(spread).max())
+        assert len(lam) == system.m
