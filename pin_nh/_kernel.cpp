@@ -183,6 +183,8 @@ class Kernel {
     drift_.attach(drift, m_, "drift");
     J_.setZero(6, nv);
     zero_.setZero(nv);
+    mv_.setZero(nv);
+    bfull_.setZero(m_);
     for (int r = 0; r < m_; ++r) kept_.push_back(r);
     resize_kept();
   }
@@ -326,18 +328,20 @@ class Kernel {
       return true;
     }
     gather();
-    if (gamma != 0.0) dk_.noalias() += gamma * (Bk_ * v);
+    bv_.noalias() = Bk_ * v;  // (the work vectors are members: no allocation per call)
+    if (gamma != 0.0) dk_ += gamma * bv_;
     factor();
     // a = M⁻¹(τ - b) + M⁻¹Bᵀλ with B a = -dk: λ = S⁻¹(-dk - B M⁻¹(τ - b)), S = B M⁻¹ Bᵀ
     data_.ddq = tau - data_.nle;
     cholesky_solve(LM_, data_.ddq.data());
-    lam_.noalias() = -dk_ - Bk_ * data_.ddq;
+    lam_ = -dk_;
+    lam_.noalias() -= Bk_ * data_.ddq;
     cholesky_solve(LS_, lam_.data());
     data_.ddq.noalias() += Y_ * lam_;
     // a singular KKT system (the kept rows stopped being independent) is reported through a NaN
     // power, which the caller tests with one float comparison
     const bool ok = factored_ok_ && data_.ddq.allFinite();
-    power = ok ? tau.dot(v) + lam_.dot(Bk_ * v) : std::numeric_limits<double>::quiet_NaN();
+    power = ok ? tau.dot(v) + lam_.dot(bv_) : std::numeric_limits<double>::quiet_NaN();
     return true;
   }
 
@@ -410,8 +414,9 @@ class Kernel {
 
   std::pair<double, double> measure_core(const VectorIn& v) {
     Eigen::Map<RowMatrix> B(B_.data(), m_, model_.nv);
-    const double T = 0.5 * v.dot(data_.M * v);
-    return {(B * v).norm(), T + pin::computePotentialEnergy(model_, data_)};
+    mv_.noalias() = data_.M.selfadjointView<Eigen::Upper>() * v;
+    bfull_.noalias() = B * v;
+    return {bfull_.norm(), 0.5 * v.dot(mv_) + pin::computePotentialEnergy(model_, data_)};
   }
 
   // Eq. 14/16 in the mass metric on the kept rows (c = 0): (ṽ, ‖B ṽ‖ over all rows, ‖ṽ - v‖), or
@@ -452,6 +457,7 @@ class Kernel {
     dk_.setZero(k);
     lam_.setZero(k);
     mu_.setZero(k);
+    bv_.setZero(k);
     Y_.setZero(model_.nv, k);
     S_.setZero(k, k);
     LM_.setZero(model_.nv, model_.nv);
@@ -627,7 +633,7 @@ class Kernel {
   std::vector<pin::JointIndex> massive_;  // joints whose body has inertia
   bool body_sum_ = false;                 // M and b by body sums, not CRBA and RNEA
   Eigen::MatrixXd Bk_, Y_, S_;
-  Vector dk_, zero_, lam_, mu_;
+  Vector dk_, zero_, lam_, mu_, bv_, mv_, bfull_;
   Eigen::MatrixXd LM_, LS_;  // Cholesky factors of M and S = B M⁻¹ Bᵀ (lower triangles)
   bool factored_ = false;     // LM_, Y_, LS_ belong to the M and B in data
   bool factored_ok_ = false;  // both were positive definite
