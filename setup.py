@@ -95,15 +95,16 @@ class EditableRootOnPath(editable_wheel):
 SOURCE = "pin_nh/_kernel.cpp"
 LOOP = "pin_nh/_loop.hpp"          # the compiled loop, included by _kernel.cpp
 ROWS = "pin_nh/_rows.hpp"          # its row check, included by _loop.hpp
+GROUND = "pin_nh/_ground.hpp"      # the contact search on a heightfield, included by _kernel.cpp
 # compiled in and compared at import with the installed sources: a kernel left over from an older
 # checkout (an editable install not rebuilt) is not used
 _here = Path(__file__).parent
-SOURCE_SHA256 = hashlib.sha256(b"".join((_here / f).read_bytes() for f in (SOURCE, LOOP, ROWS))).hexdigest()
+SOURCE_SHA256 = hashlib.sha256(b"".join((_here / f).read_bytes() for f in (SOURCE, LOOP, ROWS, GROUND))).hexdigest()
 
 kernel = Extension(
     "pin_nh._kernel",
     sources=[SOURCE],
-    depends=[LOOP, ROWS],
+    depends=[LOOP, ROWS, GROUND],
     language="c++",
     define_macros=[
         # the compile definitions of Pinocchio's CMake targets (pinocchio_headers, pinocchio_default)

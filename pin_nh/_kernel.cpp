@@ -642,6 +642,7 @@ class Kernel {
 }  // namespace
 
 #include "_loop.hpp"
+#include "_ground.hpp"
 
 BOOST_PYTHON_MODULE(_kernel) {
   bp::import("pinocchio");  // its converters for Model, Data and Eigen arrays
@@ -666,4 +667,5 @@ BOOST_PYTHON_MODULE(_kernel) {
       .def("conditioning", &Kernel::conditioning, bp::args("self"))
       .def("heights", &Kernel::heights, bp::args("self"));
   register_loop();
+  register_ground();
 }

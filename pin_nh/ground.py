@@ -64,6 +64,10 @@ class Ground(abc.ABC):
     def _local(self, x, y):
         """(h, h_x, h_y, h_xx, h_xy, h_yy) at (x, y), inside the domain (each kind's formula)."""
 
+    def compiled_grid(self):
+        """The kernel's contact search on this ground, or None (only heightfields have one)."""
+        return None
+
     def local(self, x, y):
         """(h, h_x, h_y, h_xx, h_xy, h_yy) at (x, y); ConstraintError outside the domain."""
         x0, x1, y0, y1 = self.domain
@@ -241,9 +245,21 @@ class Heightfield(Ground):
         self.spline = RectBivariateSpline(self.ys, self.xs, self.z, kx=3, ky=3, s=0)
         self.name = name
         A = self._cell_polynomials()
-        self._cell_list = A.reshape(A.shape[:2] + (16,)).tolist()     # per cell: A[k, l] at 4 k + l
+        self._cells = np.ascontiguousarray(A.reshape(A.shape[:2] + (16,)))   # per cell: A[k, l] at 4 k + l
+        self._cell_list = self._cells.tolist()
+        self._grid = False                                                   # compiled_grid() makes it
         self._x0, self._y0 = float(self.xs[0]), float(self.ys[0])
         self._last_i, self._last_j = A.shape[1] - 1, A.shape[0] - 1
+
+    def compiled_grid(self):
+        """The kernel's ``HeightfieldGrid`` on these cells (the contact search in C++, the same
+        arithmetic as :meth:`_local` and :func:`_rim_newton`), or None without the kernel."""
+        if self._grid is False:
+            from .backends import compiled
+            make = getattr(compiled._kernel, "HeightfieldGrid", None) if compiled.available() else None
+            x0, x1, y0, y1 = self.domain
+            self._grid = None if make is None else make(self._cells, (self._x0, self._y0, *self._steps, x1, y1))
+        return self._grid
 
     def _cell_polynomials(self):
         """A[j, i, k, l]: h = Σ A[k, l] uᵏ vˡ on cell (j, i), u = (x - xs[i])/Δx, v = (y - ys[j])/Δy."""
@@ -420,12 +436,19 @@ def _rim_newton(ground, C, a, r, u, where, seed=None):
     φ'(θ) = r ∇F·(a × d) = 0, F = z - h; φ'' = r² (a × d)ᵀ ∇²F (a × d) - r ∇F·d. ``u`` (floats) is
     made a unit vector orthogonal to a first. ``seed``: (point, local values there) standing in
     for the ground's values at the start when it lies within :data:`NEAR` of the point."""
+    grid = ground.compiled_grid()
+    if grid is not None:
+        s = None if seed is None else (seed[0][0], seed[0][1], *seed[1])
+        out = grid.rim(C, a, r, u, s, NEAR, NEWTON_TOL, NEWTON_ITERATIONS)
+        if out[0] == 0:
+            return out[1:]
+        _rim_failure(ground, out, where)
     (ax, ay, az), (cx, cy, _) = a, C
     ua = u[0] * ax + u[1] * ay + u[2] * az
     ux, uy, uz = u[0] - ua * ax, u[1] - ua * ay, u[2] - ua * az
     un = math.sqrt(ux * ux + uy * uy + uz * uz)
     if not un > 0.5:
-        raise ConstraintError(f"{where}: the starting direction of the contact search lies near the axle")
+        _rim_failure(ground, (3, 0.0, 0.0), where)
     ux, uy, uz = ux / un, uy / un, uz / un
     wx, wy, wz = ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux
     theta = 0.0
@@ -444,14 +467,24 @@ def _rim_newton(ground, C, a, r, u, where, seed=None):
         f1 = r * (ez - hx * ex - hy * ey)
         f2 = -r * r * (hxx * ex * ex + 2 * hxy * ex * ey + hyy * ey * ey) - r * (dz - hx * dx - hy * dy)
         if not f2 > 0:
-            raise ConstraintError(f"{where}: the ground at (x, y) = ({px:.6g}, {py:.6g}) curves more sharply "
-                                  "than the wheel's rim, the contact point is not unique")
+            _rim_failure(ground, (2, px, py), where)
         step = f1 / f2
         theta -= step
         if abs(step) <= NEWTON_TOL:
             break
     co, si = math.cos(theta), math.sin(theta)
     return ground.local(cx + r * (co * ux + si * wx), cy + r * (co * uy + si * wy))
+
+
+def _rim_failure(ground, out, where):
+    """Raise the error :func:`_rim_newton` raises for the compiled search's failure code."""
+    code, px, py = out
+    if code == 1:
+        ground.local(px, py)                 # outside the domain: the ground's own error
+    if code == 2:
+        raise ConstraintError(f"{where}: the ground at (x, y) = ({px:.6g}, {py:.6g}) curves more sharply "
+                              "than the wheel's rim, the contact point is not unique")
+    raise ConstraintError(f"{where}: the starting direction of the contact search lies near the axle")
 
 
 def disk_contact_rate(geo: DiskContact, a, r, vC, adot):

@@ -612,3 +612,43 @@ def test_contact_outputs_of_the_control_pass_are_those_of_their_own_pass(tmp_pat
         assert np.abs(a - traj.extras[k]).max() <= 1e-9 * max(1.0, np.abs(a).max())
     assert summary["undetermined_states"] == traj.summary["contact_forces"]["undetermined_states"]
     assert np.abs(shared["contact_frame_forces"][:, :, 2]).min() > 1.0      # the wheels press: forces were filled
+
+
+@pytest.mark.usefixtures("compiled_kernel")
+def test_compiled_contact_search_on_a_heightfield_is_the_python_one_bit_for_bit(rng):
+    """The kernel's HeightfieldGrid: the cell polynomials and the rim's Newton search give the
+    same floats as Heightfield._local and the Python search (seeded or not), and the same errors."""
+    from pin_nh import ground as G
+    g = smooth_heightfield()
+    grid = g.compiled_grid()
+    assert grid is not None
+    x0, x1, y0, y1 = g.domain
+    for x, y in zip(rng.uniform(x0, x1, 200), rng.uniform(y0, y1, 200)):
+        assert grid.local(x, y) == g._local(x, y)
+    assert grid.local(x1, y1) == g._local(x1, y1) and grid.local(x1 + 1e-9, y0) is None
+    searched = 0
+    for _ in range(100):
+        C = [rng.uniform(x0 + 0.5, x1 - 0.5), rng.uniform(y0 + 0.5, y1 - 0.5), 0.4]
+        a = rng.normal(size=3)
+        a[2] *= 0.3
+        a = (a / np.linalg.norm(a)).tolist()
+        u = [0.1 * rng.normal(), 0.1 * rng.normal(), -1.0]
+        for seed in (None, ((C[0] + 0.01, C[1] - 0.02, 0.0), g._local(C[0], C[1]))):
+            s = None if seed is None else (seed[0][0], seed[0][1], *seed[1])
+            fast = grid.rim(C, a, 0.3, u, s, G.NEAR, G.NEWTON_TOL, G.NEWTON_ITERATIONS)
+            g._grid = None                                  # the Python search
+            try:
+                ref = G._rim_newton(g, C, a, 0.3, u, "w", seed)
+            except ConstraintError:
+                ref = None
+            finally:
+                g._grid = grid
+            assert (fast[0] == 0) == (ref is not None)
+            if ref is not None:
+                assert fast[1:] == tuple(ref)
+                searched += 1
+    assert searched > 150
+    with pytest.raises(ConstraintError, match="outside the heightfield ground's domain"):
+        G._rim_newton(g, [x1 + 0.05, 0.0, 0.3], [0.0, 1.0, 0.0], 0.3, [0.0, 0.0, -1.0], "w")
+    with pytest.raises(ConstraintError, match="lies near the axle"):
+        G._rim_newton(g, [0.0, 0.0, 0.3], [0.0, 1.0, 0.0], 0.3, [0.0, 1.0, 0.0], "w")

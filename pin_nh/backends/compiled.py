@@ -44,9 +44,9 @@ else:
 
 
 def source_digest(source: Path) -> str:
-    """sha256 of ``_kernel.cpp`` and the ``_loop.hpp`` and ``_rows.hpp`` beside it (setup.py
+    """sha256 of ``_kernel.cpp`` and the ``_loop.hpp``, ``_rows.hpp`` and ``_ground.hpp`` beside it (setup.py
     compiles the same in)."""
-    parts = [source] + [source.with_name(h) for h in ("_loop.hpp", "_rows.hpp")]
+    parts = [source] + [source.with_name(h) for h in ("_loop.hpp", "_rows.hpp", "_ground.hpp")]
     return hashlib.sha256(b"".join(p.read_bytes() for p in parts if p.is_file())).hexdigest()
 
 
