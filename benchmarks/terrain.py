@@ -88,7 +88,7 @@ def driving_scenes(folder):
     return pin_nh.load_scene(doc, base=folder), pin_nh.load_scene(hf, base=folder)
 
 
-def cost_per_step(repeat=3):
+def cost_per_step(repeat=7):
     """{label: (µs per step median, max residual, status, backend note)} for flat / heightfield."""
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -105,7 +105,7 @@ def cost_per_step(repeat=3):
         return {k: (1e6 * statistics.median(times[k]),) + out[k] for k in runs}
 
 
-def report(out_dir, repeat=3):
+def report(out_dir, repeat=7):
     out = Path(out_dir) / "terrain.md"
     out.parent.mkdir(parents=True, exist_ok=True)     # before the runs: a bad --out fails at once
     lines = ["# Terrain: a braked robot on a ramp, a heightfield's cost", "",
@@ -136,6 +136,6 @@ def report(out_dir, repeat=3):
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="benchmarks/results")
-    ap.add_argument("--repeat", type=int, default=3, help="interleaved runs per ground (median)")
+    ap.add_argument("--repeat", type=int, default=7, help="interleaved runs per ground (median)")
     args = ap.parse_args()
     report(args.out, args.repeat)
