@@ -13,29 +13,29 @@ def rng():
     return np.random.default_rng(12345)
 
 
-def require_compiled_kernel():
-    """Skip (plain user install without a C++ compiler: the kernel is optional, and the reason
-    says how to get it) or, under CI, which builds it, fail when the compiled kernel is absent."""
+def missing(reason):
+    """An optional part of the install is missing: the test is skipped in a plain user install,
+    with ``reason`` saying what to install, and fails under CI (``CI`` set), which installs all."""
     import os
+    if os.environ.get("CI"):
+        pytest.fail(f"{reason} (CI installs every optional part: this is a failure there)")
+    pytest.skip(reason)
 
+
+def require_compiled_kernel():
+    """The compiled kernel, optional (it needs a C++ compiler at install): see :func:`missing`."""
     from pin_nh.backends import compiled
     if not compiled.available():
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(f"CI builds the compiled kernel, but: {compiled.status()}")
-        pytest.skip(f"optional compiled kernel: {compiled.status()}")
+        missing(f"optional compiled kernel: {compiled.status()}")
 
 
 def optional_module(name, extra):
-    """Import ``name`` from an optional extra: skipped in a plain user install (saying what to
-    install), a failure under CI, which installs every extra."""
+    """Import ``name`` from an optional extra: see :func:`missing`."""
     import importlib
-    import os
     try:
         return importlib.import_module(name)
     except ImportError:
-        if os.environ.get("CI"):
-            pytest.fail(f"CI installs pin_nh[all], but {name} cannot be imported")
-        pytest.skip(f"{name} is in the optional [{extra}] extra: pip install 'pin_nh[{extra}]'")
+        missing(f"{name} is in the optional [{extra}] extra: pip install 'pin_nh[{extra}]'")
 
 
 @pytest.fixture

@@ -1,16 +1,15 @@
 """jiminy beside pin_nh on the rolling coin: its run in its own process, the skip without it, and
 the coin's speed ratios computed from given runs."""
-import os
 import sys
 
 import pytest
+from conftest import missing
 
 from pin_nh import references
 from pin_nh.bench import peer_jiminy, peers, report
 from pin_nh.bench.points import sweep_points
 from pin_nh.bench.worker import run_point
 
-CI = os.environ.get("CI", "").lower() == "true"
 
 
 def _coin(T):
@@ -19,9 +18,9 @@ def _coin(T):
 
 
 def test_jiminy_coin_beside_pin_nh():
-    if peer_jiminy.find_python() is None and not CI:     # CI installs the [bench] extra, which has it
-        pytest.skip("jiminy-py is not installed: pip install 'pin_nh[bench]' (or jiminy-py), "
-                    "or set PIN_NH_JIMINY_PYTHON to a Python that has it")
+    if peer_jiminy.find_python() is None:
+        missing("jiminy-py is not installed: pip install 'pin_nh[bench]' (or jiminy-py), "
+                "or set PIN_NH_JIMINY_PYTHON to a Python that has it")
     pts, header, ref = _coin(0.3)
     mine = [run_point(p) for p in pts if p["line"] == peer_jiminy.PIN_LINE]
     res = peers.disk_comparison("jiminy", references.cached_scene("rolling_disk")[0], header, ref, mine, quick=True)

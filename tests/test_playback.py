@@ -20,6 +20,7 @@ from pin_nh import cli
 from pin_nh.errors import InputError
 from pin_nh.plots import contact_traces
 from browser import HeadlessChromium, find_chromium, profile_processes
+from conftest import missing
 from pin_nh.playback import (frame_times, playback_html, resample, safe_path_name, viewer_js_path,
                              write_playback)
 
@@ -195,11 +196,8 @@ def test_names_from_the_urdf_are_escaped(tmp_path):
 def _chromium_or_skip():
     exe = find_chromium()
     if exe is None:
-        msg = ("headless Chromium is needed for the browser tests and was not found "
-               "(apt-get install -y chromium, or set PIN_NH_CHROMIUM)")
-        if os.environ.get("CI"):
-            pytest.fail(msg + "; under CI (CI is set) this is a failure")
-        pytest.skip(msg)
+        missing("headless Chromium is needed for the browser tests and was not found "
+                "(apt-get install -y chromium, or set PIN_NH_CHROMIUM)")
     return exe
 
 

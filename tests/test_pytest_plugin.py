@@ -11,6 +11,8 @@ import sys
 from pathlib import Path
 
 import pytest
+from browser import find_chromium
+from conftest import missing
 
 ROOT = Path(__file__).resolve().parent.parent
 FENCE = re.compile(r"^```([^\n]*)\n(.*?)^```", re.S | re.M)
@@ -114,19 +116,14 @@ def test_failing_run_has_its_replay_and_passing_ones_leave_nothing(user_project)
 
 
 def _chromium():
-    exe = Path("/usr/bin/chromium")
-    ci = bool(os.environ.get("CI"))
     try:
         from playwright import sync_api
     except ImportError:
-        if ci:
-            pytest.fail("CI installs the test extra, which has playwright")
-        pytest.skip("playwright (the test extra: pip install 'pin_nh[test]') drives the browser test")
-    if not exe.is_file():
-        if ci:
-            pytest.fail("CI has Chromium at /usr/bin/chromium for the browser tests")
-        pytest.skip("headless Chromium (/usr/bin/chromium) is needed for the browser test")
-    return sync_api, str(exe)
+        missing("playwright (the test extra: pip install 'pin_nh[test]') drives the browser test")
+    exe = find_chromium()
+    if exe is None:
+        missing("headless Chromium is needed for the browser test (apt-get install -y chromium, or set PIN_NH_CHROMIUM)")
+    return sync_api, exe
 
 
 def test_replay_opens_in_headless_chromium_without_errors(user_project):
