@@ -395,12 +395,21 @@ class Kernel {
   // Heights z of the contact points (wheels: C + s, s_z = -(r - ρ) n - ρ; spheres: C - ρ e_z) at
   // the last fill_B, in the order of the contacts that have one (all but the skates).
   Vector heights() const {
-    std::vector<double> z;
+    Vector z;
+    heights_into(z);
+    return z;
+  }
+
+  // heights() into z (resized only when its size differs: no allocation per step in the loop)
+  void heights_into(Vector& z) const {
+    Eigen::Index n = 0;
+    for (const Contact& c : contacts_) n += c.kind != SKATE;
+    if (z.size() != n) z.resize(n);
+    Eigen::Index k = 0;
     for (const Contact& c : contacts_) {
-      if (c.kind == ROLLING || c.kind == MECANUM) z.push_back(data_.oMi[c.id].translation()[2] + c.sz);
-      if (c.kind == SPHERE) z.push_back(data_.oMf[c.id].translation()[2] - c.radius);
+      if (c.kind == ROLLING || c.kind == MECANUM) z[k++] = data_.oMi[c.id].translation()[2] + c.sz;
+      if (c.kind == SPHERE) z[k++] = data_.oMf[c.id].translation()[2] - c.radius;
     }
-    return Eigen::Map<const Vector>(z.data(), static_cast<Eigen::Index>(z.size()));
   }
 
   // (‖B v‖, H = ½ vᵀ M v + U) at the configuration data holds with M (after rhs or project).

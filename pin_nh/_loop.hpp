@@ -924,9 +924,9 @@ class Loop {
   // h(q) - target of the held contacts, after B (and M in the mass metric) at q
   void held_heights(Vector& out) {
     positions(qgen_, t_, q_, mass_);
-    const Vector z = k_.heights();
+    k_.heights_into(z_);
     out.resize(static_cast<Eigen::Index>(held_.size()));
-    for (std::size_t i = 0; i < held_.size(); ++i) out[i] = z[held_[i]] - htarget_[i];
+    for (std::size_t i = 0; i < held_.size(); ++i) out[i] = z_[held_[i]] - htarget_[i];
   }
 
   // EnergyRescaling.rescale (no rheonomic rows): v scaled so that H = H0 + W (Eq. 17b)
@@ -1013,7 +1013,7 @@ class Loop {
   // the held contact heights (VelocityCorrection with normal rows): which, their rows in B, targets
   bool holding_ = false;
   std::vector<int> held_, hrows_;
-  Vector htarget_, dh_;
+  Vector htarget_, dh_, z_;
   double height_tol_ = 0.0, max_height_correction_ = 0.0;
   long height_iterations_ = 0, position_corrections_ = 0;
   long nstep_, nfev_, since_, steps_ = 0;
