@@ -35,7 +35,6 @@ in the environment) keeps the Python loop. The run's summary says which loop ran
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
@@ -82,15 +81,16 @@ def choose(choice, system, integ, stab):
         raise InputError(f"loop must be one of {', '.join(CHOICES)}, got {choice!r}")
     if choice == "python":
         return False, "python loop chosen (loop='python')"
+    via = ""
     if choice == "auto":
         choice = compiled.environment_choice("PIN_NH_LOOP", CHOICES)
+        via = "" if choice == "auto" else " (from PIN_NH_LOOP)"
         if choice == "python":
             return False, "python loop chosen (PIN_NH_LOOP=python)"
     reason = covers(system, integ, stab)
     if reason:
         if choice == "compiled":
-            where = " (from PIN_NH_LOOP)" if os.environ.get("PIN_NH_LOOP") == "compiled" else ""
-            raise InputError(f"loop='compiled'{where}: {reason}")
+            raise InputError(f"loop='compiled'{via}: {reason}")
         return False, f"python loop: {reason}"
     if system.forces is not None and programs(system) is None:
         return True, "compiled (the applied-forces function is called from C++ at every right-hand side)"

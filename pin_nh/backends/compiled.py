@@ -135,10 +135,6 @@ class CompiledBackend(PythonBackend):
         self.kernel.set_rows(range(self.system.m) if rows is None else rows.tolist())
 
 
-def _via_environment(name):
-    return f" (from {name})" if os.environ.get(name) == "compiled" else ""
-
-
 def environment_choice(name, choices):
     """The value of the environment variable ``name`` ("auto" when unset), one of ``choices``."""
     value = os.environ.get(name, "auto")
@@ -155,8 +151,10 @@ def select(system, choice="auto"):
         raise InputError(f"kernel must be one of {', '.join(CHOICES)}, got {choice!r}")
     if choice == "python":
         return PythonBackend(system), "python path chosen (kernel='python')"
+    via = ""
     if choice == "auto":
         choice = environment_choice("PIN_NH_KERNEL", CHOICES)
+        via = "" if choice == "auto" else " (from PIN_NH_KERNEL)"
         if choice == "python":
             return PythonBackend(system), "python path chosen (PIN_NH_KERNEL=python)"
     if system.m == 0:
@@ -167,6 +165,6 @@ def select(system, choice="auto"):
               if missing else _why if _kernel is None else "")
     if reason:
         if choice == "compiled":
-            raise InputError(f"kernel='compiled'{_via_environment('PIN_NH_KERNEL')}: {reason}")
+            raise InputError(f"kernel='compiled'{via}: {reason}")
         return PythonBackend(system), reason
     return CompiledBackend(system, specs), "compiled"
